@@ -188,7 +188,7 @@ class BusConfig(_Strict):
 class RealtimeConfig(_Strict):
     cpu: Annotated[int, Field(ge=-1, le=1023)] = -1  # CPU for plant + controller; -1 = last CPU
     sched_fifo: bool = True  # request SCHED_FIFO (granted only with privileges)
-    spin_us: Annotated[float, Field(ge=0, le=1000)] = 20.0  # busy-wait the last stretch before a deadline
+    spin_us: Annotated[float, Field(ge=0, le=1000)] = 25.0  # busy-wait the last stretch before a deadline
     startup_ticks: Annotated[int, Field(ge=0)] = 1000  # reported apart in timing.json
 
 

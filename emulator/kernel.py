@@ -191,7 +191,10 @@ def warm_up() -> None:
     z = np.zeros(1)
     S = np.array([65536.0, 0.0, 0.0, 1e-4, 0.0])
     sense(x, S, 0, z, z, z, np.zeros(4, dtype=np.int64))
-    tick_sense(x, P, 0.0, 0.0, True, np.zeros(N_OUT), S, 0, z, z, z, np.zeros(4, dtype=np.int64), np.zeros(4, dtype=np.int64))
+    tick_sense(
+        x, P, 0.0, 0.0, True, np.zeros(N_OUT), S, 0, z, z, z,
+        np.zeros(4, dtype=np.int64), np.zeros(4, dtype=np.int64), np.zeros(N_PHYS),
+    )  # fmt: skip
 
 
 # --- sensors -------------------------------------------------------------------------------------
@@ -246,20 +249,56 @@ sense = njit(cache=True, nogil=True)(_sense) if njit is not None else _sense
 """Compiled sensor model: ``sense(x, S, k, noise_w, noise_d, noise_q, st)``."""
 
 
-def _tick_sense(x, P, iq_cmd, T_L, enabled, out, S, k_next, noise_w, noise_d, noise_q, st, y):
-    """One tick (:func:`tick`) and then the sensor readings of the new state for tick k_next
-    (:func:`sense`) into ``y`` (int64[4]): one call into compiled code per tick instead of two."""
+# telemetry of one tick, written by tick_sense into ``phys`` (float64[N_PHYS]): the state x_k and
+# the sample y_k the tick started from, and the voltages and torque it held/produced over it
+PHYS_COLUMNS = (
+    "w", "theta", "i_d", "i_q", "u_d", "u_q", "u_mag", "T_e",
+    "w_meas", "i_d_meas", "i_q_meas", "speed_raw", "angle_raw", "id_raw", "iq_raw",
+)  # fmt: skip
+N_PHYS = len(PHYS_COLUMNS)
+SPEED_LSB = 2.0**-16  # rad/s per count of the speed frame (Q16)
+CURRENT_LSB = 2.0**-11  # A per count of the current frame (Q11)
+
+
+def _tick_sense(x, P, iq_cmd, T_L, enabled, out, S, k_next, noise_w, noise_d, noise_q, st, y, phys):
+    """One tick (:func:`tick`), then the sensor readings of the new state for tick k_next
+    (:func:`sense`) into ``y`` (int64[4]): one call into compiled code per tick instead of two.
+
+    ``phys`` receives the tick's telemetry (see PHYS_COLUMNS: x_k, the y_k held in ``y`` on entry,
+    and ``out``). Returns the tick's flags: 1 voltage-limited, 2 current command clamped.
+    """
+    phys[0] = x[2]
+    phys[1] = x[3]
+    phys[2] = x[0]
+    phys[3] = x[1]
+    phys[8] = y[0] * SPEED_LSB
+    phys[9] = y[2] * CURRENT_LSB
+    phys[10] = y[3] * CURRENT_LSB
+    phys[11] = y[0]
+    phys[12] = y[1]
+    phys[13] = y[2]
+    phys[14] = y[3]
     tick(x, P, iq_cmd, T_L, enabled, out)
+    phys[4] = out[0]
+    phys[5] = out[1]
+    phys[6] = out[2]
+    phys[7] = out[3]
     s0, s1, s2, s3 = sense(x, S, k_next, noise_w, noise_d, noise_q, st)
     y[0] = s0
     y[1] = s1
     y[2] = s2
     y[3] = s3
+    return (1 if out[4] != 0.0 else 0) | (2 if out[5] != 0.0 else 0)
 
 
-def _tick_sense_py(x, P, iq_cmd, T_L, enabled, out, S, k_next, noise_w, noise_d, noise_q, st, y):
+def _tick_sense_py(x, P, iq_cmd, T_L, enabled, out, S, k_next, noise_w, noise_d, noise_q, st, y, phys):
+    phys[:4] = x[2], x[3], x[0], x[1]
+    phys[8:11] = y[0] * SPEED_LSB, y[2] * CURRENT_LSB, y[3] * CURRENT_LSB
+    phys[11:15] = y
     tick_py(x, P, iq_cmd, T_L, enabled, out)
+    phys[4:8] = out[:4]
     y[:] = sense_py(x, S, k_next, noise_w, noise_d, noise_q, st)
+    return (1 if out[4] != 0.0 else 0) | (2 if out[5] != 0.0 else 0)
 
 
 tick_sense = njit(cache=True, nogil=True)(_tick_sense) if njit is not None else _tick_sense_py

@@ -54,6 +54,8 @@ class Plant:
         self.compiled = compiled
         # y_k of the state now, computed by the previous tick's call (here: of x_0)
         self.y = np.zeros(4, dtype=np.int64)
+        self.phys = np.zeros(kernel.N_PHYS)  # telemetry of the last advance(): kernel.PHYS_COLUMNS
+        self._n_noise = len(self.sensors.nw)
         self._sense_now(0)
         self.v_limit = float(P[kernel.P_VMAX])
         self.clamp_count = 0  # ticks whose current command the drive clamped to ±i_max
@@ -81,17 +83,24 @@ class Plant:
         self.y[:] = sense(self.x, s.S, k, s.nw, s.nd, s.nq, s.st)
         self._y_k = k
 
-    def advance(self, k: int, iq_cmd: float, enabled: bool = True) -> None:
-        """Integrate x_k → x_(k+1) with iq_cmd [A] and T_L(t_k) held over the tick."""
+    def advance(self, k: int, iq_cmd: float, enabled: bool = True) -> int:
+        """Integrate x_k → x_(k+1) with iq_cmd [A] and T_L(t_k) held over the tick.
+
+        Leaves the tick's telemetry in :attr:`phys` (kernel.PHYS_COLUMNS) and returns its flags
+        (1 voltage-limited, 2 current command clamped).
+        """
         s = self.sensors
-        k1 = k + 1 if k + 1 < len(s.nw) else k  # noise index of the next sample (last tick: reuse)
-        self._tick_sense(self.x, self.P, iq_cmd, self.T_L[k], enabled, self.out, s.S, k1, s.nw, s.nd, s.nq, s.st, self.y)
+        k1 = k + 1 if k + 1 < self._n_noise else k  # noise index of the next sample (last tick: reuse)
+        flags = self._tick_sense(
+            self.x, self.P, iq_cmd, self.T_L[k], enabled, self.out, s.S, k1, s.nw, s.nd, s.nq, s.st, self.y, self.phys
+        )
         self._y_k = k + 1
-        out = self.out
-        if out[5] != 0.0:
-            self.clamp_count += 1
-        if out[4] != 0.0:
-            self.vlimit_count += 1
+        if flags:
+            if flags & 2:
+                self.clamp_count += 1
+            if flags & 1:
+                self.vlimit_count += 1
+        return flags
 
     @property
     def state(self) -> tuple[float, float, float, float]:

@@ -18,6 +18,7 @@ import can
 
 from canbus import frames
 from emulator.config import Scenario
+from emulator.kernel import PHYS_COLUMNS
 from emulator.plant import Plant
 from emulator.realtime import Pacer, configure_process, monotonic_ns
 from emulator.shm import FrameLog, RunClock
@@ -29,8 +30,8 @@ RC_ENABLE, RC_STOP = 3, 2
 CMD_MEMORY = 32  # received commands kept, in ticks (a command older than this is never applied)
 
 PLANT_COLUMNS = [
-    "k", "t", "w", "theta", "i_d", "i_q", "iq_cmd", "u_d", "u_q", "u_mag", "u_limit", "T_L", "T_e",
-    "w_meas", "i_d_meas", "i_q_meas", "speed_raw", "angle_raw", "id_raw", "iq_raw", "cmd_seq", "late",
+    "k", "t", *PHYS_COLUMNS,  # x_k, the voltages and torque over tick k, the sample y_k (the kernel's)
+    "iq_cmd", "u_limit", "T_L", "cmd_seq", "late",
     "drive_state", "lateness_us", "exec_us", "missed_periods", "overruns", "rx_frames", "rx_bad",
     "tx_dropped", "faults_injected", "t_start_us", "fb_status",
     "tx_0x110", "tx_0x120", "tx_0x701", "rx_0x100", "rx_0x702",  # cumulative frames per CAN ID
@@ -112,10 +113,8 @@ class PlantNode:
         self.stop_requested = False
         self.t0_ns = 0
         # per-tick values kept between tick_io and record
-        self._y: tuple[int, int, int, int] = (0, 0, 0, 0)
-        self._x: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._late = 0
-        self._out: list[float] = [0.0] * 6
+        self._flags = 0  # kernel flags of the last tick: 1 voltage-limited, 2 command clamped
         self._fb_status = 0
         self.v_limit = self.plant.v_limit
         self.T_L = self.plant.T_L
@@ -144,12 +143,15 @@ class PlantNode:
     # -- DESIGN.md §2 steps 1 and 2 ---------------------------------------------------------------
     def tick_io(self, k: int, t_s: float) -> None:
         """Publish y_k, then take the command answering y_(k-1) (hold it and count if late)."""
-        self._x = self.plant.x.tolist()  # i_d, i_q, ω, θ (+ integrators) at t_k
-        self._out = out = self.plant.out.tolist()  # u_d, u_q, |u|, T_e, flags of the last tick
+        self.publish(k, t_s)
+        self.take_command(k, t_s)
+
+    def publish(self, k: int, t_s: float) -> None:
+        """DESIGN.md §2 step 1: send the sample y_k (current feedback, then speed feedback)."""
         y = self.plant.sample(k)
-        self._y = y
         seq = k & 0xFFFF
-        flags = (FLAG_VLIMIT if out[4] else 0) | (FLAG_CLAMP if out[5] else 0)
+        f = self._flags
+        flags = (FLAG_VLIMIT if f & 1 else 0) | (FLAG_CLAMP if f & 2 else 0)
         state = self.state
         if state != STATE_RUNNING:
             flags |= FLAG_WATCHDOG
@@ -159,16 +161,42 @@ class PlantNode:
         # current feedback first: the controller computes when the speed frame of k arrives
         self._send(self.msg_cur, k, t_s, self.feedback_rebuilt)
         self._send(self.msg_speed, k, t_s, self.feedback_rebuilt)
-        self._drain(k, t_s)
+
+    def take_command(self, k: int, t_s: float) -> None:
+        """DESIGN.md §2 step 2: take what arrived, choose the command answering y_(k-1) (or hold
+        the last one and count a late command); the 10 Hz status frame goes out here.
+
+        When :meth:`receive_early` already took that command, nothing is left to receive: frames
+        queued behind it are taken in the next tick's early phase.
+        """
+        if self.newest_seq < k - 1:
+            self._drain(k, t_s)
         self._choose_command(k)
         if k % self.status_every == 0:
             self._send_status(k, t_s)
 
+    def receive_early(self, k: int) -> bool:
+        """Take the frames that arrived before tick k starts (polled while waiting for t_k);
+        True once the command answering y_(k-1) is in.
+
+        The same receive path as :meth:`take_command`, only earlier: the command is still chosen
+        at t_k from everything that arrived by then, so lockstep replays the run unchanged; the
+        tick itself is left no frame to decode in the normal case.
+        """
+        self._drain(k, (monotonic_ns() - self.t0_ns) * 1e-9)
+        return self.newest_seq >= k - 1
+
     def _drain(self, k: int, t_s: float) -> None:
+        """Take the queued frames until the command answering y_(k-1) or an empty queue.
+
+        Frames queued behind that command (heartbeats, run control) are taken at the next tick:
+        one receive poll less per tick in the normal case.
+        """
         recv = self.bus.recv
         cmd_id = self._cmd.frame_id
         unpack = self._cmd.struct.unpack_from
         log = self.log
+        target = k - 1
         while True:
             msg = recv(0.0)
             if msg is None:
@@ -184,7 +212,7 @@ class PlantNode:
                     self.faults |= FAULT_MALFORMED
                     continue
                 seq, iq_raw, _flags, _sat = unpack(msg.data)
-                kc = frames.seq_unwrap(k - 1, seq)
+                kc = frames.seq_unwrap(target, seq)
                 if kc > k or kc < 0 or kc <= k - CMD_MEMORY:  # future or ancient sample: corrupt counter
                     self.rx_bad += 1
                     self.faults |= FAULT_MALFORMED
@@ -196,47 +224,52 @@ class PlantNode:
                 self.cmds[kc] = iq_raw
                 if kc > self.newest_seq:
                     self.newest_seq = kc
-            elif fid == frames.CONTROLLER_STATUS.frame_id:
-                self.rx_status_frames += 1
-                self.last_ctrl_status_k = k
-            elif fid == frames.RUN_CONTROL.frame_id:
-                if msg.dlc >= 1:
-                    cmd = msg.data[0]
-                    if cmd == RC_ENABLE:
-                        self.reenable_requested = True
-                    elif cmd == RC_STOP:
-                        self.stop_requested = True
-            elif fid in (
-                frames.SPEED_FEEDBACK.frame_id,
-                frames.CURRENT_FEEDBACK.frame_id,
-                self._pst.frame_id,
-            ):
-                self.rx_bad += 1  # another node speaking with the plant's IDs
+                if kc == target:
+                    return
             else:
-                self.rx_unknown += 1
-                self.rx_bad += 1
+                self._other_frame(k, fid, msg)
+
+    def _other_frame(self, k: int, fid: int, msg: can.Message) -> None:
+        """A received frame that is not a current command: heartbeat, run control or foreign."""
+        if fid == frames.CONTROLLER_STATUS.frame_id:
+            self.rx_status_frames += 1
+            self.last_ctrl_status_k = k
+        elif fid == frames.RUN_CONTROL.frame_id:
+            if msg.dlc >= 1:
+                cmd = msg.data[0]
+                if cmd == RC_ENABLE:
+                    self.reenable_requested = True
+                elif cmd == RC_STOP:
+                    self.stop_requested = True
+        elif fid in (frames.SPEED_FEEDBACK.frame_id, frames.CURRENT_FEEDBACK.frame_id, self._pst.frame_id):
+            self.rx_bad += 1  # another node speaking with the plant's IDs
+        else:
+            self.rx_unknown += 1
+            self.rx_bad += 1
 
     def _choose_command(self, k: int) -> None:
         target = k - 1
         before = self.cmd_seq
-        if k in self.replay_reenable:  # the host's re-enable, at the tick it took effect in the run
+        if self.replay_reenable and k in self.replay_reenable:  # the host's re-enable, at the tick it took effect
             self.reenable_requested = True
+        newest = self.newest_seq
         if self.replay is not None:  # lockstep replay of a real-time run: the recorded choice
             seq = self.replay[k]
-            if seq > self.cmd_seq and seq in self.cmds:
+            if seq > before and seq in self.cmds:
                 self._apply(seq)
-        elif self.newest_seq > self.cmd_seq:
+        elif newest > before:
             # the newest command answering a published sample: normally exactly y_(k-1)
-            if self.newest_seq <= target:
-                self._apply(self.newest_seq)
+            if newest <= target:
+                self._apply(newest)
             else:
-                older = [s for s in self.cmds if self.cmd_seq < s <= target]
+                older = [s for s in self.cmds if before < s <= target]
                 if older:
                     self._apply(max(older))
-        self._late = 0 if (k == 0 or self.cmd_seq == target) else 1
-        if self._late:
+        now = self.cmd_seq
+        self._late = late = 0 if (now == target or k == 0) else 1
+        if late:
             self.late_commands += 1
-        self._watchdog(k, self.cmd_seq != before)
+        self._watchdog(k, now != before)
         self.cmds.pop(k - CMD_MEMORY, None)  # O(1) pruning: commands older than this are useless
 
     def _apply(self, seq: int) -> None:
@@ -247,7 +280,18 @@ class PlantNode:
         """Command timeout → safe → disabled; heartbeat supervision of the controller."""
         if k == 0:
             return
-        self.ticks_without_cmd = 0 if new_command else self.ticks_without_cmd + 1
+        if new_command:
+            self.ticks_without_cmd = 0
+        else:
+            self.ticks_without_cmd += 1
+        if self.state != STATE_RUNNING or not new_command:  # the common case skips all of this
+            self._drive_state_machine(k, new_command)
+        if k - self.last_ctrl_status_k > self.heartbeat_timeout_ticks:
+            self.faults |= FAULT_HEARTBEAT_LOST
+        elif self.faults & FAULT_HEARTBEAT_LOST:
+            self.faults &= ~FAULT_HEARTBEAT_LOST
+
+    def _drive_state_machine(self, k: int, new_command: bool) -> None:
         if self.state == STATE_RUNNING and self.ticks_without_cmd >= self.watchdog_ticks:
             self.state = STATE_SAFE
             self.safe_since = k
@@ -263,10 +307,6 @@ class PlantNode:
             self.reenable_requested = False
             self.faults &= ~FAULT_CMD_TIMEOUT
             self.events.append((k, "re-enabled by host"))
-        if k - self.last_ctrl_status_k > self.heartbeat_timeout_ticks:
-            self.faults |= FAULT_HEARTBEAT_LOST
-        else:
-            self.faults &= ~FAULT_HEARTBEAT_LOST
 
     def _send_status(self, k: int, t_s: float) -> None:
         self.status_counter = (self.status_counter + 1) & 0xFF
@@ -282,25 +322,21 @@ class PlantNode:
     # -- DESIGN.md §2 steps 3 and 4 ---------------------------------------------------------------
     def advance(self, k: int) -> None:
         """Integrate x_k → x_(k+1) with the chosen command held (0 in safe state)."""
-        iq = self.cmd_raw * self.iq_scale if self.state == STATE_RUNNING else 0.0
-        self.plant.advance(k, iq, self.state != STATE_DISABLED)
+        state = self.state
+        iq = self.cmd_raw * self.iq_scale if state == STATE_RUNNING else 0.0
+        self._flags = self.plant.advance(k, iq, state != STATE_DISABLED)
 
     def record(self, k: int, t_s: float, lateness_us: float, exec_us: float, t_start_us: float) -> None:
         """Write tick k's telemetry row (state x_k, inputs held over the tick, raw frames, timing)."""
         if self.ring is None:
             return
-        x = self._x
-        y = self._y
-        o = self.plant.out.tolist()  # the voltages computed (and held) in this tick
         inj = self.injector
         state = self.state
         self.ring.write_row(
             k,
             (
-                t_s, x[2], x[3], x[0], x[1],
-                self.cmd_raw * self.iq_scale if state == STATE_RUNNING else 0.0,
-                o[0], o[1], o[2], self.v_limit, self.T_L[k], o[3],
-                y[0] * 1.52587890625e-05, y[2] * 0.00048828125, y[3] * 0.00048828125, y[0], y[1], y[2], y[3],
+                t_s, *self.plant.phys.tolist(),
+                self.cmd_raw * self.iq_scale if state == STATE_RUNNING else 0.0, self.v_limit, self.T_L[k],
                 self.cmd_seq, self._late, state, lateness_us, exec_us, self.missed_periods,
                 self.overruns, self.rx_frames, self.rx_bad,
                 self.bus_tx_dropped() + self.tx_errors,
@@ -347,17 +383,20 @@ def run_paced(node: PlantNode, clock: RunClock, n_ticks: int, spin_us: float) ->
     i_re = RunClock.SLOTS["reenable"]
     i_ds = RunClock.SLOTS["drive_state"]
     reenable_seen = 0
+    receive_early = node.receive_early
     reason = "completed"
     for k in range(n_ticks):
         if stop_slot[i_stop] or node.stop_requested or _signalled:
             reason = "stopped" if not _signalled else "interrupted"
             break
-        start, late, skip = pacer.start_tick(k)
+        start, late, skip = pacer.start_tick(k, (lambda k=k: receive_early(k)) if k else None)
         if skip:
             node.missed_periods += skip
             stop_slot[i_skip] = pacer.skipped
         t_s = k * node.Ts
-        node.tick_io(k, (start - t0) * 1e-9)
+        t_rel = (start - t0) * 1e-9
+        node.publish(k, t_rel)
+        node.take_command(k, t_rel)
         node.advance(k)
         end = monotonic_ns()
         if end > pacer.deadline(k) + period_ns:
@@ -370,7 +409,6 @@ def run_paced(node: PlantNode, clock: RunClock, n_ticks: int, spin_us: float) ->
             reenable_seen = int(stop_slot[i_re])
             node.reenable_requested = True
     return reason
-
 
 _signalled = False
 

@@ -1,9 +1,10 @@
 """Real-time process set-up and absolute-deadline pacing on CLOCK_MONOTONIC.
 
-* :func:`configure_process` — CPU affinity, SCHED_FIFO when permitted (says when not), GC
+* :func:`configure_process` — CPU affinity, SCHED_FIFO when permitted (says when not), mlockall, GC
   disabled and frozen, timer slack 1 ns; returns what it got, for timing.json.
 * :class:`Pacer` — waits for absolute deadlines T0 + n·Ts: sleeps most of the wait, spins the
-  last ``spin_ns``; missed periods are skipped, not queued (as cyclictest does), and counted.
+  last ``spin_ns`` (optionally doing early work there); missed periods are skipped, not queued
+  (as cyclictest does), and counted.
 """
 
 from __future__ import annotations
@@ -12,12 +13,15 @@ import ctypes
 import gc
 import os
 import time
+from collections.abc import Callable
 from typing import Any
 
 monotonic_ns = time.monotonic_ns
 PR_SET_TIMERSLACK = 29
+MCL_CURRENT, MCL_FUTURE = 1, 2  # mlockall flags (sys/mman.h)
 SLEEP_MIN_NS = 0  # sleep whenever the wait is longer than the spin stretch
 YIELD_GUARD_NS = 8_000  # stop yielding this close to the deadline
+EARLY_GUARD_NS = 15_000  # stop calling the early work this close to the deadline (it may take ~15 µs)
 sched_yield = os.sched_yield
 
 
@@ -44,9 +48,11 @@ def pick_ctrl_cpu(rt_cpu: int | None) -> int | None:
 
 
 def configure_process(
-    *, cpu: int | None, fifo_priority: int | None, freeze_gc: bool = True
+    *, cpu: int | None, fifo_priority: int | None, freeze_gc: bool = True, lock_memory: bool = True
 ) -> dict[str, Any]:
-    """Apply affinity, scheduling policy and GC settings to this process; report the result."""
+    """Apply affinity, scheduling policy, memory locking and GC settings to this process; report
+    the result. ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE) — this VM runs a DAMON pageout
+    scheme (kdamond), so an unlocked page of a real-time process may be reclaimed mid-run."""
     info: dict[str, Any] = {"pid": os.getpid()}
     if cpu is not None:
         try:
@@ -76,6 +82,15 @@ def configure_process(
         info["timer_slack_ns"] = 1
     except (OSError, AttributeError):
         pass
+    if lock_memory:  # as cyclictest -m: no page of this process is paged out or faulted in later
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+                info["mlockall"] = True
+            else:
+                info["mlockall_refused"] = os.strerror(ctypes.get_errno())
+        except (OSError, AttributeError) as exc:
+            info["mlockall_refused"] = str(exc)
     if freeze_gc:
         gc.collect()
         gc.freeze()
@@ -102,32 +117,41 @@ class Pacer:
         """Start time of executed tick k on the current schedule [ns, CLOCK_MONOTONIC]."""
         return self.t0_ns + (k + self.skipped) * self.period_ns
 
-    def wait(self, deadline_ns: int) -> int:
+    def wait(self, deadline_ns: int, early: Callable[[], bool] | None = None) -> int:
         """Sleep, then spin-yield, until ``deadline_ns``; returns the time it returned [ns].
 
         Sleeps only when more than ``SLEEP_MIN_NS`` is left (a wake-up from sleep costs tens of µs
         on this VM and lets a same-CPU peer starve); otherwise spins, yielding the CPU to a
         same-priority peer (the controller) while more than ``YIELD_GUARD_NS`` is left.
+
+        ``early``, when given, is work that may be done before the tick starts: it is called in
+        the spin, instead of yielding, until it returns True or less than ``EARLY_GUARD_NS`` is
+        left (the plant polls there for the command it will need at the deadline).
         """
         now = monotonic_ns()
         remaining = deadline_ns - now - self.spin_ns
         if remaining > SLEEP_MIN_NS:
             time.sleep(remaining * 1e-9)
             now = monotonic_ns()
+        if early is not None:
+            stop_early = deadline_ns - EARLY_GUARD_NS
+            while now < stop_early and not early():
+                now = monotonic_ns()
         while now < deadline_ns:
             if deadline_ns - now > YIELD_GUARD_NS:
                 sched_yield()
             now = monotonic_ns()
         return now
 
-    def start_tick(self, k: int) -> tuple[int, int, int]:
-        """Wait for tick k; returns (start ns, lateness ns, periods skipped now).
+    def start_tick(self, k: int, early: Callable[[], bool] | None = None) -> tuple[int, int, int]:
+        """Wait for tick k (see :meth:`wait` for ``early``); returns (start ns, lateness ns,
+        periods skipped now).
 
         Lateness is measured against the deadline the tick was scheduled for. A tick that starts
         one or more whole periods late moves the schedule on by those periods (skipped, counted).
         """
         due = self.deadline(k)
-        start = self.wait(due)
+        start = self.wait(due, early)
         late = start - due
         skip = 0
         if late >= self.period_ns:

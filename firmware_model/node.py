@@ -251,7 +251,7 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _signalled = True
 
 
-POLL_GUARD_NS = 20_000  # wake this long before a sample is due, then poll for it
+POLL_GUARD_NS = 8_000  # wake this long before a sample is due, then poll for it (it arrives ~13 µs after)
 SPIN_STATUS_EVERY_NS = 100_000_000
 
 

@@ -148,9 +148,31 @@ def test_compiled_kernel_equals_interpreted():
     sc = scenario(duration=0.02, load={"coulomb": 0.05, "steps": [{"t": 0.01, "torque": 0.3}]})
     a, b = Plant(sc), Plant(sc, compiled=False)
     for k in range(200):
-        a.advance(k, 5.0)
-        b.advance(k, 5.0)
+        iq = 12.0 if k > 150 else 5.0  # beyond ±i_max at the end: the clamp flag too
+        fa, fb = a.advance(k, iq), b.advance(k, iq)
+        assert fa == fb
         np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.phys, b.phys, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(a.y, b.y)
+    assert a.clamp_count == b.clamp_count == 49
+
+
+def test_tick_telemetry_is_the_state_sample_and_voltages_of_that_tick():
+    """phys after advance(k) holds x_k (before the step), y_k as decoded from its raw integers,
+    and the voltages the drive held over the tick; the flags say whether the command was clamped."""
+    sc = scenario(duration=0.02)
+    pl = Plant(sc)
+    col = {c: i for i, c in enumerate(kernel.PHYS_COLUMNS)}
+    for k in range(120):
+        i_d, i_q, w, th = pl.state
+        y = pl.sample(k)
+        flags = pl.advance(k, 11.0 if k == 100 else 4.0)
+        ph = pl.phys
+        assert (ph[col["w"]], ph[col["theta"]], ph[col["i_d"]], ph[col["i_q"]]) == (w, th, i_d, i_q)
+        assert tuple(ph[[col["speed_raw"], col["angle_raw"], col["id_raw"], col["iq_raw"]]]) == y
+        assert ph[col["w_meas"]] == y[0] / 65536.0 and ph[col["i_q_meas"]] == y[3] / 2048.0
+        assert tuple(ph[[col["u_d"], col["u_q"], col["u_mag"], col["T_e"]]]) == tuple(pl.out[:4])
+        assert bool(flags & 2) == (k == 100)  # 11 A > i_max = 10 A
 
 
 def test_disabled_drive_lets_the_rotor_coast():
