@@ -77,6 +77,17 @@ def main() -> None:
     if lf:
         print(f"  against the loaded floors: late commands {ratio(late, lf[ctrl_cpu])} (controller's CPU), "
               f"overruns {ratio(over, lf[plant_cpu])}, skipped {ratio(skip, lf[plant_cpu])} (plant's CPU)")
+    # medians: one bad block or one noisy floor measurement moves a mean a long way on this VM
+    md = lambda xs: float(np.median(xs))  # noqa: E731
+    m_late, m_over = md([b["late_rate"] for b in blocks]), md([b["overrun_rate"] for b in blocks])
+    fi_c, fi_p = md(floors[ctrl_cpu]), md(floors[plant_cpu])
+    print(f"  medians of the {len(blocks)} blocks and of the floor measurements: late commands {m_late:.3%} = "
+          f"{ratio(m_late, fi_c)} idle floor of the controller's CPU, overruns {m_over:.3%} = "
+          f"{ratio(m_over, fi_p)} idle floor of the plant's CPU")  # fmt: skip
+    if lf:
+        fl_c, fl_p = md(loaded[ctrl_cpu]), md(loaded[plant_cpu])
+        print(f"      against the loaded floors' medians: late commands {ratio(m_late, fl_c)}, "
+              f"overruns {ratio(m_over, fl_p)}")  # fmt: skip
     p = [b["response_us"] for b in blocks if b["response_us"]]
     if p:
         med = lambda key: float(np.median([x[key] for x in p]))  # noqa: E731
