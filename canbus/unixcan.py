@@ -316,7 +316,7 @@ class UnixCanBus(BusABC):
         can_id = msg.arbitration_id
         data = msg.data
         if not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd or len(data) > 8):
-            # the common case, a classical standard-ID data frame (~1 µs less than the general path)
+            # the common case, a classical standard-ID data frame (~0.2 µs less than the general path)
             frame = CAN_FRAME.pack(can_id, len(data), data)
         else:
             frame = self._build_frame(msg, can_id, data)
@@ -392,8 +392,8 @@ class UnixCanBus(BusABC):
                     return None
 
     def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
-        if timeout == 0.0:
-            return self._recv_now(), False
+        if timeout == 0.0 and not self._poll0.poll(0):
+            return None, False
         # The receiving socket is blocking (sends go through the per-peer sockets): timeout None
         # is one blocking recv; otherwise select() (µs resolution, unlike poll's ms) then a
         # non-blocking recv.
@@ -425,30 +425,6 @@ class UnixCanBus(BusABC):
                 return msg, False
             if self._is_shutdown:
                 return None, False
-
-    def _recv_now(self) -> Message | None:
-        """The next queued valid frame, or None at once (the polling path: ~2.5 µs less per frame
-        than the general one, no deadline arithmetic)."""
-        poll = self._poll0.poll
-        sock = self._sock
-        while poll(0):
-            try:
-                frame = sock.recv(_RX_SIZE, _DONTWAIT)
-            except BlockingIOError:
-                return None
-            except OSError as exc:
-                if self._is_shutdown:
-                    return None
-                raise can.CanOperationError(f"unixcan: receive failed: {exc.strerror}", exc.errno) from exc
-            t_mono = time.monotonic()
-            msg = self._parse(frame, time.time(), t_mono)
-            if msg is not None:
-                self.rx_frames += 1
-                self.last_rx_monotonic = t_mono
-                return msg
-            if self._is_shutdown:
-                return None
-        return None
 
     def _parse(self, frame: bytes, t_wall: float, t_mono: float) -> UnixCanMessage | None:
         """Message from one datagram, or None (counted) when it is not a valid frame."""

@@ -410,6 +410,7 @@ def run_paced(node: PlantNode, clock: RunClock, n_ticks: int, spin_us: float) ->
             node.reenable_requested = True
     return reason
 
+
 _signalled = False
 
 

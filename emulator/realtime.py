@@ -76,21 +76,23 @@ def configure_process(
             info["sched_rt_runtime_us"] = int(f.read())
     except OSError:
         pass
-    try:  # 1 ns timer slack: sleeps end when asked, not up to 50 µs later (SCHED_OTHER default)
+    try:
         libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        libc = None
+    try:  # 1 ns timer slack: sleeps end when asked, not up to 50 µs later (SCHED_OTHER default)
         libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)
         info["timer_slack_ns"] = 1
-    except (OSError, AttributeError):
+    except AttributeError:  # no libc, or no prctl in it
         pass
     if lock_memory:  # as cyclictest -m: no page of this process is paged out or faulted in later
         try:
-            libc = ctypes.CDLL(None, use_errno=True)
             if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
                 info["mlockall"] = True
             else:
                 info["mlockall_refused"] = os.strerror(ctypes.get_errno())
-        except (OSError, AttributeError) as exc:
-            info["mlockall_refused"] = str(exc)
+        except AttributeError:
+            info["mlockall_refused"] = "no mlockall in this C library"
     if freeze_gc:
         gc.collect()
         gc.freeze()
