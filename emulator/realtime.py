@@ -18,7 +18,7 @@ from typing import Any
 
 monotonic_ns = time.monotonic_ns
 PR_SET_TIMERSLACK = 29
-MCL_CURRENT, MCL_FUTURE = 1, 2  # mlockall flags (sys/mman.h)
+MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4  # mlockall flags (sys/mman.h; ONFAULT: Linux ≥ 4.4)
 SLEEP_MIN_NS = 0  # sleep whenever the wait is longer than the spin stretch
 YIELD_GUARD_NS = 8_000  # stop yielding this close to the deadline
 EARLY_GUARD_NS = 15_000  # stop calling the early work this close to the deadline (it may take ~15 µs)
@@ -51,8 +51,8 @@ def configure_process(
     *, cpu: int | None, fifo_priority: int | None, freeze_gc: bool = True, lock_memory: bool = True
 ) -> dict[str, Any]:
     """Apply affinity, scheduling policy, memory locking and GC settings to this process; report
-    the result. ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE) — this VM runs a DAMON pageout
-    scheme (kdamond), so an unlocked page of a real-time process may be reclaimed mid-run."""
+    the result. ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) — this VM runs a
+    DAMON pageout scheme (kdamond), so an unlocked page of a real-time process may be reclaimed mid-run."""
     info: dict[str, Any] = {"pid": os.getpid()}
     if cpu is not None:
         try:
@@ -85,9 +85,9 @@ def configure_process(
         info["timer_slack_ns"] = 1
     except AttributeError:  # no libc, or no prctl in it
         pass
-    if lock_memory:  # as cyclictest -m: no page of this process is paged out or faulted in later
-        try:
-            if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+    if lock_memory:  # as cyclictest -m, but ONFAULT: the pages in use (warmed up) stay, none is read in
+        try:  # (locking every mapped page of numba/LLVM reads ~300 MB of libraries at start-up)
+            if libc.mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) == 0:
                 info["mlockall"] = True
             else:
                 info["mlockall_refused"] = os.strerror(ctypes.get_errno())
