@@ -21,18 +21,32 @@ def floor(seconds: float, cpu: int | None) -> dict[str, Any]:
     return run_floor_in_subprocess(seconds, cpu=cpu)
 
 
-def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None) -> dict[str, Any]:
+def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None,
+                 duty: tuple[float, float] | None = None) -> dict[str, Any]:  # fmt: skip
     """The floor of ``cpu`` while another process keeps ``busy_cpu`` busy, as the pair does.
 
-    On this VM the two vCPUs are not independent: a bare loop on one CPU misses ~0.1–0.3 % of its
-    periods while the other CPU is busy, against ~0.004 % while it idles. The pair keeps both busy.
+    ``duty=None``: busy all the time (a 100 % hog). ``duty=(before_us, after_us)``: the pair's own
+    duty on that CPU — on the same 100 µs grid it wakes ``before_us`` before each period boundary
+    and stays busy until ``after_us`` after it, sleeping in between (SCHED_FIFO, 1 ns timer slack,
+    like the pair's nodes). On this VM the two vCPUs are not independent: the hypervisor preempts
+    one vCPU for ~0.6 or ~1.6 ms on a 100 ms grid only while the other is busy (traced: nothing
+    runs in the guest meanwhile), so a bare loop misses ~0.005 % of its periods beside an idle
+    CPU, ~0.1 % beside the controller's duty and ~0.25 % beside a hog.
     """
     import subprocess
     import sys
     import time
 
-    code = (f"import os,time\nos.sched_setaffinity(0,{{{busy_cpu}}})\n"
-            f"end=time.monotonic()+{seconds + 5}\nwhile time.monotonic()<end: pass")  # fmt: skip
+    if duty is None:
+        body = "while time.monotonic()<end: pass"
+    else:
+        before, after = (round(x * 1000) for x in duty)
+        body = ("import ctypes\nctypes.CDLL(None).prctl(29,1,0,0,0)\n"
+                "try: os.sched_setscheduler(0,os.SCHED_FIFO,os.sched_param(70))\nexcept OSError: pass\n"
+                "ns=time.monotonic_ns\nP=100000\nt=ns()//P*P\nstop=int(end*1e9)\n"
+                f"while t<stop:\n t+=P\n d=t-{before}-ns()\n if d>0: time.sleep(d*1e-9)\n"
+                f" e=t+{after}\n while ns()<e: pass\n")  # fmt: skip
+    code = f"import os,time\nos.sched_setaffinity(0,{{{busy_cpu}}})\nend=time.monotonic()+{seconds + 5}\n{body}"
     hog = subprocess.Popen([sys.executable, "-c", code])
     try:
         time.sleep(0.2)

@@ -2,11 +2,20 @@
 beside the machine's floor measured in the same run.
 
 The floor is the miss rate of a bare 100 µs busy-wait loop that does nothing (DESIGN.md §7),
-measured on each CPU the pair uses. The noise of this VM changes from minute to minute (the floor
-has been seen anywhere from 0.004 % to 0.5 %), so the run interleaves: floor blocks on both CPUs
-between pair blocks, and the rates are pooled over the whole run. A tick of the pair fails when
-either of its two CPUs stalls, so the pair is judged against the floor of each CPU and against
-their sum (two independently preempted loops).
+measured on each CPU the pair uses, in the gaps between pair blocks (this VM's noise changes from
+minute to minute), in three conditions of the other CPU:
+
+* idle — nothing else runs;
+* duty — the other CPU replays its pair node's duty (wake a few µs before each 100 µs period
+  boundary, stay busy until the node is done, sleep), timed from the previous block;
+* hog — the other CPU is 100 % busy.
+
+They differ because this VM's two vCPUs are coupled: the hypervisor preempts one for ~0.6 or
+~1.6 ms on a 100 ms grid only while the other is busy (ftrace shows nothing running in the
+guest meanwhile). The duty floor is the machine as the pair sees it; the idle floor is the
+bare minimum. Rates are pooled over the blocks and also given as medians of blocks and floors.
+The plant's CPU is isolated (kernel threads and IRQs moved off it, emulator.isolation) for the
+whole benchmark, floors included, and put back at the end.
 
 Goal: late commands and overruns each ≤ 2.5× the floor over 60 s with the Rerun recording on.
 """
@@ -18,76 +27,98 @@ import argparse
 import numpy as np
 from _pair import floor, loaded_floor, ratio, timed_run
 
+from emulator.isolation import isolate_cpu, restore
 from emulator.realtime import pick_ctrl_cpu, pick_rt_cpu
+from firmware_model.node import POLL_GUARD_NS
+
+FLOOR_KINDS = ("idle", "duty", "hog")
+FLOOR_TEXT = {
+    "idle": "the other CPU idle",
+    "duty": "the other CPU running its pair node's duty",
+    "hog": "the other CPU 100 % busy",
+}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="total pair time (default 60)")
-    ap.add_argument("--blocks", type=int, default=4, help="pair blocks, floors between them (default 4)")
-    ap.add_argument("--floor-seconds", type=float, default=4.0, help="floor per CPU per gap (default 4)")
+    ap.add_argument("--blocks", type=int, default=6, help="pair blocks, floors between them (default 6)")
+    ap.add_argument("--floor-seconds", type=float, default=3.0, help="each floor per CPU per gap (default 3)")
     ap.add_argument("--scenario", default="paper_dist")
     ap.add_argument("--viz", default="save", choices=("save", "off"))
+    ap.add_argument("--no-isolate", action="store_true",
+                    help="leave kernel threads and IRQs where they are (default: off the plant's CPU)")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, e.g. --set realtime.spin_us=30")  # fmt: skip
     args = ap.parse_args()
     import yaml
 
     sets = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
+    sets["realtime.isolate"] = False  # the benchmark holds the isolation itself, over floors and blocks
     plant_cpu = pick_rt_cpu(-1)
     ctrl_cpu = pick_ctrl_cpu(plant_cpu)
     cpus = sorted({plant_cpu, ctrl_cpu})
-    floors: dict[int, list[float]] = {c: [] for c in cpus}
-    loaded: dict[int, list[float]] = {c: [] for c in cpus}
+    two = len(cpus) > 1
+    iso = None
+    if two and not args.no_isolate:
+        iso = isolate_cpu(plant_cpu, [c for c in cpus if c != plant_cpu])
+    # the duty each node puts on its CPU: [us before the period boundary, us busy after it]
+    duty = {ctrl_cpu: [POLL_GUARD_NS / 1000, 50.0], plant_cpu: [25.0, 25.0]}
+    floors: dict[str, dict[int, list[float]]] = {k: {c: [] for c in cpus} for k in FLOOR_KINDS}
     blocks = []
 
     def measure_floors() -> None:
         for c in cpus:
-            floors[c].append(floor(args.floor_seconds, c)["miss_rate"])
-            if len(cpus) > 1:
+            floors["idle"][c].append(floor(args.floor_seconds, c)["miss_rate"])
+            if two:
                 other = next(o for o in cpus if o != c)
-                loaded[c].append(loaded_floor(args.floor_seconds, c, other)["miss_rate"])
+                floors["duty"][c].append(loaded_floor(args.floor_seconds, c, other, tuple(duty[other]))["miss_rate"])
+                floors["hog"][c].append(loaded_floor(args.floor_seconds, c, other)["miss_rate"])
 
-    measure_floors()
-    for _ in range(args.blocks):
-        blocks.append(timed_run(args.scenario, args.seconds / args.blocks, viz=args.viz, sets=sets))
+    try:
         measure_floors()
+        for _ in range(args.blocks):
+            b = timed_run(args.scenario, args.seconds / args.blocks, viz=args.viz, sets=sets)
+            blocks.append(b)
+            if b["response_us"]:
+                duty[ctrl_cpu][1] = b["response_us"]["p50"]  # the controller is busy until it has sent u_k
+            if b["plant_exec_p50_us"]:
+                duty[plant_cpu] = [sets.get("realtime.spin_us", 25.0), b["plant_exec_p50_us"]]
+            measure_floors()
+    finally:
+        if iso is not None:
+            restore(iso)
     n = sum(b["ticks"] for b in blocks)
-    late = sum(b["late_rate"] * b["ticks"] for b in blocks) / n
-    over = sum(b["overrun_rate"] * b["ticks"] for b in blocks) / n
-    skip = sum(b["skipped_rate"] * b["ticks"] for b in blocks) / n
-    fl = {c: float(np.mean(v)) for c, v in floors.items()}
-    both = sum(fl.values()) if len(cpus) > 1 else fl[plant_cpu]
+    pooled = {key: sum(b[key] * b["ticks"] for b in blocks) / n for key in ("late_rate", "overrun_rate", "skipped_rate")}
+    median = {key: float(np.median([b[key] for b in blocks])) for key in pooled}
     b0 = blocks[0]["bus"]
     print(f"transport: {b0.get('interface')} / {b0.get('channel')} (chosen by: {b0.get('source')})")
     print(f"placement: plant on CPU {plant_cpu}, controller on CPU {ctrl_cpu}, viz {args.viz} on the other CPUs")
-    for c in cpus:
-        print(f"floor CPU {c} (bare 100 us busy loop, {len(floors[c])} x {args.floor_seconds:g} s): "
-              + " ".join(f"{v:.3%}" for v in floors[c]) + f"  mean {fl[c]:.3%}")  # fmt: skip
-    lf = {c: float(np.mean(v)) for c, v in loaded.items() if v}
-    for c, v in lf.items():
-        print(f"floor CPU {c} while the other CPU is busy, as in the pair: "
-              + " ".join(f"{x:.3%}" for x in loaded[c]) + f"  mean {v:.3%}")  # fmt: skip
+    if iso is not None:
+        r = iso.report()
+        print(f"isolation of CPU {plant_cpu} over the whole benchmark: {r['n_kernel_threads_moved']} kernel threads "
+              f"and {len(r['irqs_moved'])} IRQs moved to CPU {r['housekeeping_cpus']}; unmovable IRQs: "
+              f"{', '.join(r['irqs_unmovable']) or 'none'}; not permitted: {r['not_permitted']}")  # fmt: skip
+    print(f"floors: bare 100 us busy loop, {len(floors['idle'][cpus[0]])} x {args.floor_seconds:g} s per CPU and kind, "
+          "between the pair blocks")  # fmt: skip
+    for kind in FLOOR_KINDS:
+        for c in cpus:
+            v = floors[kind][c]
+            if v:
+                print(f"  CPU {c}, {FLOOR_TEXT[kind]:42s}: " + " ".join(f"{x:.3%}" for x in v)
+                      + f"  mean {np.mean(v):.3%} median {np.median(v):.3%}")  # fmt: skip
+    print(f"  duty replayed (last): CPU {ctrl_cpu} {duty[ctrl_cpu][0]:.0f} us before to {duty[ctrl_cpu][1]:.0f} us after "
+          f"each period boundary (controller), CPU {plant_cpu} {duty[plant_cpu][0]:.0f} / {duty[plant_cpu][1]:.0f} us (plant)")  # fmt: skip
     print(f"pair {args.seconds:g} s in {args.blocks} blocks, {n} ticks:")
-    print("  block late/overrun: " + "  ".join(f"{b['late_rate']:.3%}/{b['overrun_rate']:.3%}" for b in blocks))
-    print(f"  late commands   {late:.3%}  = {ratio(late, both)} floor of both CPUs, "
-          f"{ratio(late, fl[ctrl_cpu])} of the controller's CPU   (goal <= 2.5x)")
-    print(f"  overruns        {over:.3%}  = {ratio(over, fl[plant_cpu])} floor of the plant's CPU   (goal <= 2.5x)")
-    print(f"  skipped periods {skip:.3%}  = {ratio(skip, fl[plant_cpu])} floor of the plant's CPU")
-    if lf:
-        print(f"  against the loaded floors: late commands {ratio(late, lf[ctrl_cpu])} (controller's CPU), "
-              f"overruns {ratio(over, lf[plant_cpu])}, skipped {ratio(skip, lf[plant_cpu])} (plant's CPU)")
-    # medians: one bad block or one noisy floor measurement moves a mean a long way on this VM
-    md = lambda xs: float(np.median(xs))  # noqa: E731
-    m_late, m_over = md([b["late_rate"] for b in blocks]), md([b["overrun_rate"] for b in blocks])
-    fi_c, fi_p = md(floors[ctrl_cpu]), md(floors[plant_cpu])
-    print(f"  medians of the {len(blocks)} blocks and of the floor measurements: late commands {m_late:.3%} = "
-          f"{ratio(m_late, fi_c)} idle floor of the controller's CPU, overruns {m_over:.3%} = "
-          f"{ratio(m_over, fi_p)} idle floor of the plant's CPU")  # fmt: skip
-    if lf:
-        fl_c, fl_p = md(loaded[ctrl_cpu]), md(loaded[plant_cpu])
-        print(f"      against the loaded floors' medians: late commands {ratio(m_late, fl_c)}, "
-              f"overruns {ratio(m_over, fl_p)}")  # fmt: skip
+    print("  block late/overrun/skipped: "
+          + "  ".join(f"{b['late_rate']:.3%}/{b['overrun_rate']:.3%}/{b['skipped_rate']:.3%}" for b in blocks))  # fmt: skip
+    rows = (("late commands", "late_rate", ctrl_cpu, "controller's"), ("overruns", "overrun_rate", plant_cpu, "plant's"),
+            ("skipped periods", "skipped_rate", plant_cpu, "plant's"))  # fmt: skip
+    for label, key, c, whose in rows:
+        goal = "   (goal <= 2.5x)" if key != "skipped_rate" else ""
+        for stat, val, agg in (("pooled", pooled[key], np.mean), ("median", median[key], np.median)):
+            ratios = ", ".join(f"{ratio(val, float(agg(floors[k][c])))} {k}" for k in FLOOR_KINDS if floors[k][c])
+            print(f"  {label:15s} {stat} {val:.3%} = {ratios} floor of the {whose} CPU{goal}")
     p = [b["response_us"] for b in blocks if b["response_us"]]
     if p:
         med = lambda key: float(np.median([x[key] for x in p]))  # noqa: E731

@@ -110,6 +110,8 @@ def collect_run(
     }
     timing["controller_events"] = cr.get("counters", {}).get("events", [])
     timing["frame_log_overflow"] = pr.get("frame_log_overflow", 0)
+    if "isolation" in reports:
+        timing["isolation"] = reports["isolation"]
     write_json(run_dir / "timing.json", _clean(timing))
 
     # --- bus traffic -----------------------------------------------------------------------------
@@ -156,6 +158,10 @@ def collect_run(
             console += f"\nnote: SCHED_FIFO was refused to the {who} ({refused}): it ran SCHED_OTHER"
         if rep.get("sched", {}).get("affinity_error"):
             console += f"\nnote: the {who} could not be pinned ({rep['sched']['affinity_error']})"
+    iso = reports.get("isolation") or {}
+    if iso.get("not_permitted"):
+        console += (f"\nnote: kernel threads and IRQs could not be moved off the plant's CPU {iso['cpu']} "
+                    "(not permitted: run as root for that; see realtime.isolate)")  # fmt: skip
     load = bus.get("load") or {}
     if load.get("overloaded"):
         kind = "CAN FD" if sc.bus.fd else "classical CAN"

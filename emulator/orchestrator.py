@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from emulator.config import Scenario
+from emulator.isolation import Isolation, isolate_cpu, restore
 from emulator.realtime import pick_ctrl_cpu, pick_rt_cpu
 from emulator.runfolder import make_run_dir, write_scenario
 from emulator.shm import FrameLog, RunClock
@@ -145,6 +146,7 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     own_affinity = os.sched_getaffinity(0)
     # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
     others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
+    isolation: Isolation | None = None
     try:
         with _Interrupt() as intr:
             if opts.viz != "off":
@@ -160,6 +162,8 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
                 )
             if others:
                 os.sched_setaffinity(0, set(others))
+            if sc.realtime.isolate and not opts.lockstep and rt_cpu is not None and others:
+                isolation = isolate_cpu(rt_cpu, others)
             if opts.lockstep:
                 status, message, reports = _run_lockstep(sc, plant_ring, ctrl_ring, flog, intr, opts)
             else:
@@ -199,6 +203,9 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
             reports["host_events"] = host_events
     finally:
         os.sched_setaffinity(0, own_affinity)  # the caller (a benchmark, a test) gets its CPUs back
+        if isolation is not None:
+            restore(isolation)
+            reports["isolation"] = isolation.report()
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
