@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -146,7 +147,14 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     own_affinity = os.sched_getaffinity(0)
     # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
     others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
-    isolation: Isolation | None = None
+    isolation: list[Isolation] = []
+
+    def isolate() -> None:
+        """Once both nodes are ready (start-up runs with the machine as it was): the plant's CPU
+        for the paced part only."""
+        if sc.realtime.isolate and rt_cpu is not None and others:
+            isolation.append(isolate_cpu(rt_cpu, others))
+
     try:
         with _Interrupt() as intr:
             if opts.viz != "off":
@@ -162,8 +170,6 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
                 )
             if others:
                 os.sched_setaffinity(0, set(others))
-            if sc.realtime.isolate and not opts.lockstep and rt_cpu is not None and others:
-                isolation = isolate_cpu(rt_cpu, others)
             if opts.lockstep:
                 status, message, reports = _run_lockstep(sc, plant_ring, ctrl_ring, flog, intr, opts)
             else:
@@ -183,7 +189,8 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
                 procs["controller"] = _spawn(opts.controller_module, spec, run_dir / "controller.log")
                 procs["plant"] = _spawn("emulator.plant_node", spec, run_dir / "plant.log")
                 status, message = _supervise(sc, procs, clock, intr, opts, host_events,
-                                              viz_log=run_dir / "viz.log" if "viz" in procs else None)
+                                              viz_log=run_dir / "viz.log" if "viz" in procs else None,
+                                              on_ready=isolate)
             plant_ring.close_writer()  # for a killed writer; harmless after a clean close
             ctrl_ring.close_writer()
             codes = _stop_children({k: v for k, v in procs.items() if k != "viz"}, clock)
@@ -203,13 +210,13 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
             reports["host_events"] = host_events
     finally:
         os.sched_setaffinity(0, own_affinity)  # the caller (a benchmark, a test) gets its CPUs back
-        if isolation is not None:
-            restore(isolation)
-            reports["isolation"] = isolation.report()
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
                 p.wait()
+        for iso in isolation:  # after the children: nothing of the run is left on the plant's CPU
+            restore(iso)
+            reports["isolation"] = iso.report()
         summary = collect_run(
             run_dir, sc, plant_ring, ctrl_ring, flog, reports=reports, bus_choice=bus_choice,
             lockstep=opts.lockstep, status=(status, message), wall_s=time.time() - t_start,
@@ -255,9 +262,9 @@ def _run_lockstep(sc: Scenario, plant_ring: Any, ctrl_ring: Any, flog: FrameLog,
 
 def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], clock: RunClock, intr: _Interrupt,
                opts: RunOptions, host_events: list[dict[str, Any]],
-               viz_log: Path | None = None) -> tuple[int, str]:  # fmt: skip
+               viz_log: Path | None = None, on_ready: Callable[[], None] | None = None) -> tuple[int, str]:  # fmt: skip
     """Start the clock when both nodes (and the viz, so that it shows the run from its start) are
-    ready, then watch until the plant is done."""
+    ready (``on_ready`` is called just before), then watch until the plant is done."""
     t_wait = time.monotonic() + READY_TIMEOUT_S
     t_viz = time.monotonic() + VIZ_READY_TIMEOUT_S
 
@@ -279,6 +286,8 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], clock: RunClock
         if time.monotonic() > t_wait:
             return EXIT_PROCESS_DIED, f"the pair was not ready within {READY_TIMEOUT_S:.0f} s"
         time.sleep(0.01)
+    if on_ready is not None:
+        on_ready()
     clock["t0_ns"] = time.monotonic_ns() + 50_000_000  # 50 ms from now, on CLOCK_MONOTONIC
     bar = None
     if opts.progress and sys.stderr.isatty():
