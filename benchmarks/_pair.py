@@ -4,6 +4,7 @@ measurements on the same CPU, and pull the figures out of the run folder."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +62,10 @@ def timed_run(scenario: str, seconds: float, *, viz: str = "save", controller_mo
     """One paced run; returns the rates and percentiles the benchmarks print."""
     sc = load_scenario(scenario, {"duration": seconds, **(sets or {})})
     res = run(sc, RunOptions(viz=viz, out=out, progress=False, controller_module=controller_module))
+    # the run folder (~16 MB/s of recording, copied in from the tmpfs spool at the end) would be
+    # written back 30 s later, during the next block or floor: flush it now, so that every block
+    # and every floor starts from a clean page cache, as a single run does
+    os.sync()
     d = res.run_dir
     timing = json.loads((d / "timing.json").read_text())
     sig = pq.read_table(d / "signals.parquet", columns=["t_start_us", "ctrl_t_send_us", "late", "overruns",

@@ -46,8 +46,9 @@ def main() -> None:
     ap.add_argument("--floor-seconds", type=float, default=3.0, help="each floor per CPU per gap (default 3)")
     ap.add_argument("--scenario", default="paper_dist")
     ap.add_argument("--viz", default="save", choices=("save", "off"))
-    ap.add_argument("--no-isolate", action="store_true",
-                    help="leave kernel threads and IRQs where they are (default: off the plant's CPU)")  # fmt: skip
+    ap.add_argument("--isolate", default="all", choices=("all", "threads", "none"),
+                    help="move kernel threads and IRQs (all), kernel threads only, or nothing off the "
+                         "plant's CPU (default all)")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, e.g. --set realtime.spin_us=30")  # fmt: skip
     args = ap.parse_args()
@@ -60,8 +61,8 @@ def main() -> None:
     cpus = sorted({plant_cpu, ctrl_cpu})
     two = len(cpus) > 1
     iso = None
-    if two and not args.no_isolate:
-        iso = isolate_cpu(plant_cpu, [c for c in cpus if c != plant_cpu])
+    if two and args.isolate != "none":
+        iso = isolate_cpu(plant_cpu, [c for c in cpus if c != plant_cpu], move_irqs=args.isolate == "all")
     # the duty each node puts on its CPU: [us before the period boundary, us busy after it]
     duty = {ctrl_cpu: [POLL_GUARD_NS / 1000, 50.0], plant_cpu: [25.0, 25.0]}
     floors: dict[str, dict[int, list[float]]] = {k: {c: [] for c in cpus} for k in FLOOR_KINDS}

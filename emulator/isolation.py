@@ -135,9 +135,9 @@ def _irqs() -> list[tuple[int, str, Path]]:
     return sorted(out)
 
 
-def isolate_cpu(cpu: int, housekeeping: list[int]) -> Isolation:
+def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) -> Isolation:
     """Move the movable kernel work off ``cpu`` onto ``housekeeping`` CPUs; never raises for a
-    refused move (it is counted)."""
+    refused move (it is counted). ``move_irqs=False``: kernel threads and workqueues only."""
     iso = Isolation(cpu=cpu, housekeeping=sorted(housekeeping))
     if not housekeeping or cpu in housekeeping:
         return iso
@@ -161,7 +161,7 @@ def isolate_cpu(cpu: int, housekeeping: list[int]) -> Isolation:
         iso.not_permitted += 1
     except OSError:
         pass  # no such knob (old kernel) or a mask the kernel refuses
-    for n, name, d in _irqs():
+    for n, name, d in _irqs() if move_irqs else []:
         f = d / "smp_affinity_list"
         try:
             old = f.read_text().strip()

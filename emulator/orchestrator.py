@@ -148,6 +148,7 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
     others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
     isolation: list[Isolation] = []
+    spool: Path | None = None
 
     def isolate() -> None:
         """Once both nodes are ready (start-up runs with the machine as it was): the plant's CPU
@@ -163,6 +164,9 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
                            "--title", f"{sc.name} / {sc.controller.name}"]  # fmt: skip
                 if others:
                     viz_cmd += ["--cpu", ",".join(map(str, others))]
+                spool = recording_spool(sc, tag) if not opts.lockstep else None
+                if spool is not None:
+                    viz_cmd += ["--spool", str(spool)]
                 procs["viz"] = subprocess.Popen(
                     viz_cmd,
                     stdout=open(run_dir / "viz.log", "w"),  # noqa: SIM115 - handed to the child
@@ -214,6 +218,10 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
             if p.poll() is None:
                 p.kill()
                 p.wait()
+        if spool is not None and spool.exists():  # the viz was killed before it moved it
+            from viz.process import move_recording
+
+            move_recording(spool, run_dir / "recording.rrd")
         for iso in isolation:  # after the children: nothing of the run is left on the plant's CPU
             restore(iso)
             reports["isolation"] = iso.report()
@@ -227,6 +235,31 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
         clock.close()
         flog.close()
     return RunOutcome(run_dir=run_dir, status=status, message=message, summary=summary)
+
+
+RECORDING_BYTES_PER_TICK = 1400  # recording.rrd grows ~14 MB per s at 10 kHz (measured: 128 MB per 10 s)
+SPOOL_DIR = Path("/dev/shm")
+SPOOL_SHARE = 0.25  # spool only if the whole recording fits in this share of the tmpfs's free space
+
+
+def recording_spool(sc: Scenario, tag: str) -> Path | None:
+    """Where the viz writes the recording during a real-time run: a file on tmpfs, moved into the
+    run folder when the viz is done; None (write straight to the run folder) when there is no
+    /dev/shm or the run's recording would not fit in a quarter of its free space.
+
+    Why: the recording is ~14 MB/s. The kernel writes dirty pages back 30 s after they were
+    written, so from 30 s into a run the disk writes of its own recording ran beside the pair.
+    Measured here (8 s blocks back to back): a block with ~220 MB of the previous blocks' recordings
+    dirty skipped 0.41-0.50 % of its periods, against 0.03-0.09 % after a sync.
+    """
+    try:
+        st = os.statvfs(SPOOL_DIR)
+    except OSError:
+        return None
+    need = sc.n_ticks * RECORDING_BYTES_PER_TICK
+    if need > SPOOL_SHARE * st.f_bavail * st.f_frsize or not os.access(SPOOL_DIR, os.W_OK):
+        return None
+    return SPOOL_DIR / f"{tag}-recording.rrd"
 
 
 def _t0_wall(clock: RunClock) -> float:

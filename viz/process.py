@@ -63,6 +63,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--port", type=int, default=9876, help="gRPC port in live mode (default 9876)")
     p.add_argument("--window", type=float, default=0.5, help="live plot window [s] (default 0.5)")
     p.add_argument("--attach-timeout", type=float, default=10.0, help="wait this long for the rings [s]")
+    p.add_argument("--spool", type=Path, default=None,
+                   help="write the recording here (e.g. on /dev/shm) during the run and move it into the "
+                        "run folder when done: no disk writeback while the pair runs")  # fmt: skip
     a = p.parse_args(argv)
     if not 1.0 <= a.batch_ms <= 1000.0:
         p.error(f"--batch-ms {a.batch_ms} outside [1, 1000]")
@@ -290,6 +293,21 @@ def _open_stream(args: argparse.Namespace, rrd: Path) -> tuple[rr.RecordingStrea
     return rec, connect
 
 
+def move_recording(src: Path, dst: Path) -> int:
+    """Move the spooled recording into the run folder (a copy when they are on different file
+    systems, then the spool is removed); 0 when done or when there was nothing to move."""
+    import shutil
+
+    if not src.exists():
+        return 0
+    try:
+        shutil.move(str(src), str(dst))
+    except OSError as exc:
+        print(f"viz: cannot move the recording {src} -> {dst}: {exc}", file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """The viz loop (after `lower_priority`). Returns the exit code."""
     from viz.blueprint import run_blueprint
@@ -298,9 +316,10 @@ def run(args: argparse.Namespace) -> int:
     stop = _STOP
     run_dir: Path = args.run_dir
     rrd = run_dir / RECORDING_NAME
+    written = args.spool or rrd  # where the file sink writes during the run
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
-        rec, connect = _open_stream(args, rrd)
+        rec, connect = _open_stream(args, written)
     except (OSError, RuntimeError, ValueError) as exc:
         print(f"viz: cannot open {rrd}: {exc}", file=sys.stderr, flush=True)
         return 1
@@ -320,7 +339,7 @@ def run(args: argparse.Namespace) -> int:
             zero = index_columns(np.array([0]), np.array([0.0]))
             send_texts(rec, "/events", zero, [f"viz: {exc}"], ["ERROR"])
             return 1
-        print(f"viz: ready, {len(rings)} ring(s) {[r.name for r in rings]} -> {rrd}", flush=True)
+        print(f"viz: ready, {len(rings)} ring(s) {[r.name for r in rings]} -> {written}", flush=True)
         period = args.batch_ms / 1e3
         next_t = time.monotonic()
         while True:
@@ -346,6 +365,8 @@ def run(args: argparse.Namespace) -> int:
         rec.disconnect()  # closes the file sink: footer written, file complete
         for r in rings:
             r.close()
+        if args.spool is not None:
+            code = max(code, move_recording(args.spool, rrd))
         ru = resource.getrusage(resource.RUSAGE_SELF)
         stats: dict[str, object] = session.stats() if session else {}
         stats.update({"recording": str(rrd), "stopped_by": stop.signal or "rings closed",

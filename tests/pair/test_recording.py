@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 import uuid
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -60,9 +61,28 @@ def test_recording_after_ctrl_c(tmp_path):
             break
         time.sleep(0.05)
     time.sleep(1.0)
+    run_dir = logs[0].parent
+    # while the pair runs, the recording grows on tmpfs, not in the run folder (no disk writeback)
+    spool = Path((run_dir / "viz.log").read_text().split("-> ", 1)[1].split()[0])
+    assert spool.parent == Path("/dev/shm") and spool.stat().st_size > 0
+    assert not (run_dir / "recording.rrd").exists()
     os.killpg(p.pid, signal.SIGINT)
     p.communicate(timeout=120)
     assert p.returncode == 130
-    run_dir = logs[0].parent
+    assert not spool.exists()
     n = _check(run_dir, complete=False)
     assert n > 5000
+
+
+def test_a_recording_too_big_for_the_tmpfs_is_written_straight_to_the_run_folder():
+    from emulator.config import load_scenario
+    from emulator.orchestrator import RECORDING_BYTES_PER_TICK, SPOOL_DIR, SPOOL_SHARE, recording_spool
+
+    st = os.statvfs(SPOOL_DIR)
+    budget = SPOOL_SHARE * st.f_bavail * st.f_frsize
+    fits = load_scenario("paper_dist", {"duration": 1.0})
+    assert recording_spool(fits, "t").parent == SPOOL_DIR
+    seconds = min(3600.0, budget / RECORDING_BYTES_PER_TICK / 1e4 * 1.5)  # 1.5x the budget
+    if seconds >= 3600.0:
+        return  # a tmpfs this large holds the longest allowed run: nothing to refuse
+    assert recording_spool(load_scenario("paper_dist", {"duration": seconds}), "t") is None
