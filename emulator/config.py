@@ -189,6 +189,7 @@ class RealtimeConfig(_Strict):
     cpu: Annotated[int, Field(ge=-1, le=1023)] = -1  # CPU for plant + controller; -1 = last CPU
     sched_fifo: bool = True  # request SCHED_FIFO (granted only with privileges)
     spin_us: Annotated[float, Field(ge=0, le=1000)] = 25.0  # busy-wait the last stretch before a deadline
+    ready_timeout_s: Annotated[float, Field(gt=0, le=3600)] = 120.0  # start-up limit (imports, numba compile)
     isolate: bool = True  # move movable kernel threads and IRQs off the plant's CPU for the run (root; restored after)
     startup_ticks: Annotated[int, Field(ge=0)] = 1000  # reported apart in timing.json
 

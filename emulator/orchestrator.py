@@ -29,7 +29,6 @@ from emulator.shm import FrameLog, RunClock
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_PROCESS_DIED, EXIT_INTERRUPTED = 0, 2, 3, 130
 STOP_GRACE_S = 1.0
-READY_TIMEOUT_S = 120.0
 VIZ_READY_TIMEOUT_S = 30.0  # first run on a fresh machine compiles the numba kernel
 
 
@@ -298,7 +297,7 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], clock: RunClock
                viz_log: Path | None = None, on_ready: Callable[[], None] | None = None) -> tuple[int, str]:  # fmt: skip
     """Start the clock when both nodes (and the viz, so that it shows the run from its start) are
     ready (``on_ready`` is called just before), then watch until the plant is done."""
-    t_wait = time.monotonic() + READY_TIMEOUT_S
+    t_wait = time.monotonic() + sc.realtime.ready_timeout_s
     t_viz = time.monotonic() + VIZ_READY_TIMEOUT_S
 
     def viz_ready() -> bool:
@@ -317,7 +316,10 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], clock: RunClock
         if intr.hit:
             return EXIT_INTERRUPTED, "interrupted before the start"
         if time.monotonic() > t_wait:
-            return EXIT_PROCESS_DIED, f"the pair was not ready within {READY_TIMEOUT_S:.0f} s"
+            late = [n for n, slot in (("plant", "plant_ready"), ("controller", "ctrl_ready")) if not clock[slot]]
+            return EXIT_PROCESS_DIED, (f"the pair was not ready within {sc.realtime.ready_timeout_s:g} s "
+                                       f"(not ready: {', '.join(late) or 'viz'}; on a slow machine raise "
+                                       "realtime.ready_timeout_s)")  # fmt: skip
         time.sleep(0.01)
     if on_ready is not None:
         on_ready()

@@ -239,3 +239,15 @@ def test_sigterm_to_the_orchestrator(tmp_path):
         with can.LogReader(str(run_dir / f"bus.{fmt}")) as reader:
             count = sum(1 for _ in reader)
         assert count >= 3 * n - 10, fmt  # two feedback frames and one command per tick, in every format
+
+
+def test_a_pair_that_is_not_ready_in_time_is_stopped_and_named(tmp_path):
+    # two Python processes importing numpy and python-can take far longer than 10 ms to be ready
+    rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "1", "--viz", "off", "--channel", channel(),
+                               "--interface", "unixcan", "--set", "realtime.ready_timeout_s=0.01")  # fmt: skip
+    assert rc == 3, out
+    assert "the pair was not ready within 0.01 s (not ready: plant" in out
+    assert "realtime.ready_timeout_s" in out
+    assert json.loads((run_dir / "faults.json").read_text())["status"]["code"] == 3
+    leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True).stdout.split()
+    assert leftovers == []  # no node outlives the orchestrator

@@ -21,7 +21,9 @@ pytestmark = [
 
 
 def test_pair_on_vcan0_by_default(tmp_path):
-    rc, out, run_dir = run_cli(tmp_path, "speed_loop_1ms", "--duration", "0.5", "--viz", "off", timeout=900)
+    # start-up in the emulated (TCG) guest, over 9p, has taken 100-130 s: the default 120 s limit is too tight
+    rc, out, run_dir = run_cli(tmp_path, "speed_loop_1ms", "--duration", "0.5", "--viz", "off",
+                               "--set", "realtime.ready_timeout_s=600", timeout=900)  # fmt: skip
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
     assert faults["bus"]["choice"]["interface"] == "socketcan"
