@@ -86,6 +86,8 @@ def collect_run(
             sched=pr.get("sched", {}),
         )  # fmt: skip
         timing["plant"]["overruns_total"] = int(sig["overruns"][-1])
+        if pr.get("rehearsal"):
+            timing["plant"]["rehearsal"] = pr["rehearsal"]  # scratch ticks stepped before T0 (emulator.rehearsal)
         ct = controller_timing(sig, Ts)
         if len(ct["lateness_us"]):
             ks = np.nonzero(sig["ctrl_processed"] & np.isfinite(sig["ctrl_t_recv_us"]))[0]

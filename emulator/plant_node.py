@@ -411,6 +411,8 @@ def run_paced(node: PlantNode, clock: RunClock, n_ticks: int, spin_us: float) ->
     return reason
 
 
+REHEARSAL_GUARD_NS = 300_000  # the rehearsal ends 3 periods before T0
+
 _signalled = False
 
 
@@ -421,8 +423,10 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry of the plant process: ``python -m emulator.plant_node --spec JSON``."""
+    from canbus.unixcan import UnixCanBus
     from emulator import kernel
     from emulator.node_process import start_node
+    from emulator.rehearsal import Rehearsal
 
     st = start_node(argv, "pmsm-hil plant process (started by `pmsm-hil run`)", "plant_ring", _on_signal)
     spec, sc, clock, ring, bus = st.spec, st.scenario, st.clock, st.ring, st.bus
@@ -430,12 +434,15 @@ def main(argv: list[str] | None = None) -> int:
     injector = _make_injector(sc, "plant")
     node = PlantNode(sc, bus, ring=ring, frame_log=flog, injector=injector)
     kernel.warm_up()
+    scratch_if = "unixcan" if isinstance(bus, UnixCanBus) else "virtual"
+    scratch = Rehearsal(sc, scratch_if) if sc.realtime.rehearse else None  # built now: T0 is ~50 ms ahead
     ring.prefault()  # buffers preallocated *and* mapped: no page fault in the loop
     flog.prefault()
     sched = configure_process(cpu=spec.get("cpu"), fifo_priority=80 if sc.realtime.sched_fifo else None)
     clock["plant_pid"] = sched["pid"]
     clock["plant_ready"] = 1
     reason = "stopped"
+    rehearsal: dict[str, Any] = {}
     try:
         while clock["t0_ns"] == 0 and not clock["stop"] and not _signalled:
             import time
@@ -446,13 +453,21 @@ def main(argv: list[str] | None = None) -> int:
                 f"plant: running {sc.n_ticks} ticks of {sc.control_period * 1e6:g} us, sched {sched}",
                 flush=True,
             )
+            if scratch is not None:
+                rehearsal = scratch.run(clock["t0_ns"] - REHEARSAL_GUARD_NS, spin_us=sc.realtime.spin_us)
+            refresh = getattr(bus, "refresh_peers", None)
+            if refresh is not None:  # unixcan: scan the peer folder now, not in tick 0's first send
+                refresh()
             reason = run_paced(node, clock, sc.n_ticks, sc.realtime.spin_us)
     finally:
+        if scratch is not None:
+            scratch.close()
         ring.close_writer()
         node.state = STATE_STOPPED
         report = {
             "reason": reason,
             "sched": sched,
+            "rehearsal": rehearsal,
             "counters": node.counters(),
             "frame_log_overflow": flog.overflow,
         }
