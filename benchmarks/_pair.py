@@ -42,8 +42,8 @@ def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None,
         body = "while time.monotonic()<end: pass"
     else:
         before, after = (round(x * 1000) for x in duty)
-        body = ("import ctypes\nctypes.CDLL(None).prctl(29,1,0,0,0)\n"
-                "try: os.sched_setscheduler(0,os.SCHED_FIFO,os.sched_param(70))\nexcept OSError: pass\n"
+        body = ("from emulator.realtime import configure_process\n"
+                f"configure_process(cpu={busy_cpu},fifo_priority=70,freeze_gc=False,lock_memory=False)\n"
                 "ns=time.monotonic_ns\nP=100000\nt=ns()//P*P\nstop=int(end*1e9)\n"
                 f"while t<stop:\n t+=P\n d=t-{before}-ns()\n if d>0: time.sleep(d*1e-9)\n"
                 f" e=t+{after}\n while ns()<e: pass\n")  # fmt: skip

@@ -27,6 +27,7 @@ import argparse
 import numpy as np
 from _pair import floor, loaded_floor, ratio, timed_run
 
+from emulator.config import RealtimeConfig
 from emulator.isolation import isolate_cpu, restore
 from emulator.realtime import pick_ctrl_cpu, pick_rt_cpu
 from firmware_model.node import POLL_GUARD_NS
@@ -64,7 +65,8 @@ def main() -> None:
     if two and args.isolate != "none":
         iso = isolate_cpu(plant_cpu, [c for c in cpus if c != plant_cpu], move_irqs=args.isolate == "all")
     # the duty each node puts on its CPU: [us before the period boundary, us busy after it]
-    duty = {ctrl_cpu: [POLL_GUARD_NS / 1000, 50.0], plant_cpu: [25.0, 25.0]}
+    spin_us = float(sets.get("realtime.spin_us", RealtimeConfig().spin_us))
+    duty = {ctrl_cpu: [POLL_GUARD_NS / 1000, 50.0], plant_cpu: [spin_us, 25.0]}
     floors: dict[str, dict[int, list[float]]] = {k: {c: [] for c in cpus} for k in FLOOR_KINDS}
     blocks = []
 
@@ -84,7 +86,7 @@ def main() -> None:
             if b["response_us"]:
                 duty[ctrl_cpu][1] = b["response_us"]["p50"]  # the controller is busy until it has sent u_k
             if b["plant_exec_p50_us"]:
-                duty[plant_cpu] = [sets.get("realtime.spin_us", 25.0), b["plant_exec_p50_us"]]
+                duty[plant_cpu][1] = b["plant_exec_p50_us"]
             measure_floors()
     finally:
         if iso is not None:

@@ -153,7 +153,7 @@ def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) ->
             iso.threads.append((pid, comm, cpus))
     try:
         old = WQ_CPUMASK.read_text().strip()
-        new = cpu_mask_hex([c for c in parse_cpu_list(_hex_to_list(old)) if c != cpu])
+        new = cpu_mask_hex([c for c in _mask_cpus(old) if c != cpu])
         if new != old.lstrip("0") and new != "0":
             WQ_CPUMASK.write_text(new)
             iso.workqueue_mask = old
@@ -193,9 +193,10 @@ def _effective(d: Path) -> list[int]:
         return []
 
 
-def _hex_to_list(mask: str) -> str:
+def _mask_cpus(mask: str) -> list[int]:
+    """The CPUs of a kernel hex cpumask (``"3"`` or ``"00000000,00000003"`` -> ``[0, 1]``)."""
     m = int(mask.replace(",", ""), 16)
-    return format_cpu_list([i for i in range(m.bit_length()) if m >> i & 1])
+    return [i for i in range(m.bit_length()) if m >> i & 1]
 
 
 def restore(iso: Isolation) -> None:

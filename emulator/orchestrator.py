@@ -146,14 +146,15 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     own_affinity = os.sched_getaffinity(0)
     # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
     others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
-    isolation: list[Isolation] = []
+    isolation: Isolation | None = None
     spool: Path | None = None
 
     def isolate() -> None:
         """Once both nodes are ready (start-up runs with the machine as it was): the plant's CPU
         for the paced part only."""
+        nonlocal isolation
         if sc.realtime.isolate and rt_cpu is not None and others:
-            isolation.append(isolate_cpu(rt_cpu, others))
+            isolation = isolate_cpu(rt_cpu, others)
 
     try:
         with _Interrupt() as intr:
@@ -221,9 +222,9 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
             from viz.process import move_recording
 
             move_recording(spool, run_dir / "recording.rrd")
-        for iso in isolation:  # after the children: nothing of the run is left on the plant's CPU
-            restore(iso)
-            reports["isolation"] = iso.report()
+        if isolation is not None:  # after the children: nothing of the run is left on the plant's CPU
+            restore(isolation)
+            reports["isolation"] = isolation.report()
         summary = collect_run(
             run_dir, sc, plant_ring, ctrl_ring, flog, reports=reports, bus_choice=bus_choice,
             lockstep=opts.lockstep, status=(status, message), wall_s=time.time() - t_start,

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from tests.conftest import REPO, run_cli
 from viz.rrd_read import read_scalars
@@ -84,5 +85,5 @@ def test_a_recording_too_big_for_the_tmpfs_is_written_straight_to_the_run_folder
     assert recording_spool(fits, "t").parent == SPOOL_DIR
     seconds = min(3600.0, budget / RECORDING_BYTES_PER_TICK / 1e4 * 1.5)  # 1.5x the budget
     if seconds >= 3600.0:
-        return  # a tmpfs this large holds the longest allowed run: nothing to refuse
+        pytest.skip("this tmpfs holds the longest allowed run's recording: nothing to refuse")
     assert recording_spool(load_scenario("paper_dist", {"duration": seconds}), "t") is None

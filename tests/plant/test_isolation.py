@@ -28,6 +28,8 @@ def test_cpu_lists_round_trip_through_the_kernel_format(cpus):
     text = iso_mod.format_cpu_list(sorted(cpus))
     assert iso_mod.parse_cpu_list(text) == sorted(cpus)
     assert int(iso_mod.cpu_mask_hex(sorted(cpus)), 16) == sum(1 << c for c in cpus)
+    assert iso_mod._mask_cpus(iso_mod.cpu_mask_hex(sorted(cpus))) == sorted(cpus)
+    assert iso_mod._mask_cpus("00000000,00000003") == [0, 1]  # the kernel's comma-grouped form
 
 
 def test_cpu_list_format_matches_the_kernel_examples():
