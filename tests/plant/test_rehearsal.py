@@ -4,8 +4,9 @@ period on scratch objects, takes the normal command path, and leaves nothing beh
 from __future__ import annotations
 
 import glob
+import json
+import uuid
 
-import can
 import pytest
 
 from canbus.unixcan import channel_folder
@@ -13,6 +14,7 @@ from emulator import kernel
 from emulator.config import load_scenario
 from emulator.realtime import monotonic_ns
 from emulator.rehearsal import Rehearsal
+from tests.conftest import run_cli
 
 
 @pytest.mark.parametrize("interface", ["virtual", "unixcan"])
@@ -32,12 +34,17 @@ def test_rehearsal_steps_the_tick_at_the_period_and_takes_its_commands(interface
     assert after == before  # its ring is unlinked, its unixcan channel folder removed
 
 
-def test_rehearsal_sends_nothing_on_other_buses():
-    sc = load_scenario("paper_dist", {"duration": 1.0})
-    with can.Bus(interface="virtual", channel="pmsm-hil-bystander") as bystander:
-        with Rehearsal(sc) as scratch:
-            scratch.run(monotonic_ns() + 5_000_000, spin_us=25.0)
-        assert bystander.recv(0.0) is None
+def test_a_run_rehearses_and_none_of_the_scratch_frames_reach_the_controller(tmp_path):
+    rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.5", "--viz", "off",
+                               "--interface", "unixcan", "--channel", f"reh-{uuid.uuid4().hex[:6]}")  # fmt: skip
+    assert rc == 0, out
+    timing = json.loads((run_dir / "timing.json").read_text())
+    ticks = timing["ticks"]
+    assert timing["plant"]["rehearsal"]["ticks"] > 50  # it ran, in the ~50 ms before T0
+    # the plant sends two feedback frames per tick and a 10 Hz status frame: anything more that the
+    # controller received would be the scratch node's (hundreds of ticks, two frames each)
+    ctrl_rx = json.loads((run_dir / "faults.json").read_text())["controller"]["rx_frames"]
+    assert ctrl_rx <= 2 * ticks + ticks // 1000 + 1
 
 
 def test_rehearsal_never_uses_the_runs_own_kind_of_bus():
