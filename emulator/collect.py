@@ -97,6 +97,8 @@ def collect_run(
                 ticks=ks,
             )  # fmt: skip
             timing["controller"]["deadline_misses"] = int(ct["deadline_miss"].sum())
+            if cr.get("rehearsal"):
+                timing["controller"]["rehearsal"] = cr["rehearsal"]  # scratch samples answered before T0
             timing["controller"]["definition"] = (
                 "lateness = reception of y_k minus the plant's start of tick k; "
                 "deadline miss = u_k sent after the plant's start of tick k+1"

@@ -190,7 +190,7 @@ class RealtimeConfig(_Strict):
     sched_fifo: bool = True  # request SCHED_FIFO (granted only with privileges)
     spin_us: Annotated[float, Field(ge=0, le=1000)] = 25.0  # busy-wait the last stretch before a deadline
     ready_timeout_s: Annotated[float, Field(gt=0, le=3600)] = 120.0  # start-up limit (imports, numba compile)
-    rehearse: bool = True  # step a scratch copy of the plant's tick in the ~50 ms before T0 (warm tick 0)
+    rehearse: bool = True  # both nodes step a scratch copy of their per-sample code in the ~50 ms before T0 (warm sample 0)
     isolate: bool = True  # move movable kernel threads and IRQs off the plant's CPU for the run (root; restored after)
     startup_ticks: Annotated[int, Field(ge=0)] = 1000  # reported apart in timing.json
 

@@ -411,7 +411,7 @@ def run_paced(node: PlantNode, clock: RunClock, n_ticks: int, spin_us: float) ->
     return reason
 
 
-REHEARSAL_GUARD_NS = 300_000  # the rehearsal ends 3 periods before T0
+REHEARSAL_GUARD_NS = 300_000  # [ns] both nodes' rehearsals end this long (3 periods at 10 kHz) before T0
 
 _signalled = False
 
@@ -423,10 +423,9 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry of the plant process: ``python -m emulator.plant_node --spec JSON``."""
-    from canbus.unixcan import UnixCanBus
     from emulator import kernel
     from emulator.node_process import start_node
-    from emulator.rehearsal import Rehearsal
+    from emulator.rehearsal import Rehearsal, scratch_interface
 
     st = start_node(argv, "pmsm-hil plant process (started by `pmsm-hil run`)", "plant_ring", _on_signal)
     spec, sc, clock, ring, bus = st.spec, st.scenario, st.clock, st.ring, st.bus
@@ -434,8 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     injector = _make_injector(sc, "plant")
     node = PlantNode(sc, bus, ring=ring, frame_log=flog, injector=injector)
     kernel.warm_up()
-    scratch_if = "unixcan" if isinstance(bus, UnixCanBus) else "virtual"
-    scratch = Rehearsal(sc, scratch_if) if sc.realtime.rehearse else None  # built now: T0 is ~50 ms ahead
+    scratch = Rehearsal(sc, scratch_interface(bus)) if sc.realtime.rehearse else None  # built now: T0 is ~50 ms ahead
     ring.prefault()  # buffers preallocated *and* mapped: no page fault in the loop
     flog.prefault()
     sched = configure_process(cpu=spec.get("cpu"), fifo_priority=80 if sc.realtime.sched_fifo else None)

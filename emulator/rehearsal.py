@@ -1,4 +1,4 @@
-"""Rehearse the plant's tick before T0 on a scratch node, so that tick 0 of the run starts warm.
+"""Rehearse each node's per-sample code before T0 on a scratch node, so that sample 0 starts warm.
 
 The first tick of a real-time run took 250–450 µs here, against ~22 µs in steady state. Its code
 ran for the first time (CPython specializes bytecode per code object over its first executions,
@@ -9,13 +9,20 @@ period, under the run's scheduling. The scratch node has its own Plant, a privat
 bus (a private ``unixcan`` channel when the run is on unixcan, else ``virtual``) (a second endpoint of which answers every sample with a current command, as the
 controller does) and a small telemetry ring of its own. So the very code objects of the run's
 tick are warm, and nothing of the run is touched: not its state, its bus, its ring or its counters.
+
+The controller's first answers were late the same way (y_k picked up 100–130 µs after the plant's
+tick start instead of ~30 µs, late commands at samples 1, 3, 9): :class:`ControllerRehearsal`
+feeds a scratch :class:`~firmware_model.node.ControllerNode` (its own fixed-point controller,
+reference generator and ring) one feedback pair per period from a scratch plant end, through the
+same receive, compute, send and telemetry code.
 """
 
 from __future__ import annotations
 
 import os
 import secrets
-from typing import Any
+import time
+from typing import Any, Self
 
 import can
 
@@ -26,26 +33,55 @@ from emulator.realtime import Pacer, monotonic_ns
 RING_ROWS = 256  # the scratch ring overwrites its oldest rows: a rehearsal is ~450 ticks
 
 
-class Rehearsal:
-    """The scratch node, its bus and its ring, built before the run starts (``with`` closes them)."""
+def scratch_interface(bus: can.BusABC) -> str:
+    """The scratch bus for a run on ``bus``: a private unixcan channel when the run is on unixcan
+    (so that its send and receive code is warm too), else ``virtual`` (never the run's own kind of
+    bus: on socketcan the scratch frames would be on vcan0)."""
+    from canbus.unixcan import UnixCanBus
 
-    def __init__(self, sc: Scenario, interface: str = "virtual") -> None:
-        """``interface``: "unixcan" when the run's bus is unixcan (a private channel of it, so
-        that its send and receive code is warm too), else "virtual" (never the run's own bus:
-        on socketcan the scratch frames would be on vcan0)."""
-        from emulator.plant_node import PLANT_COLUMNS, PlantNode
+    return "unixcan" if isinstance(bus, UnixCanBus) else "virtual"
+
+
+class _Scratch:
+    """A private bus with two ends (the rehearsed node's and its scratch peer's) and a ring."""
+
+    def __init__(self, interface: str, columns: list[str]) -> None:
         from viz.ring import TelemetryRing
 
         if interface not in ("virtual", "unixcan"):
             raise ValueError(f"rehearsal: interface must be virtual or unixcan, got {interface!r}")
         tag = f"pmsmhil-rehearsal-{os.getpid()}-{secrets.token_hex(3)}"
-        self.sc = sc
-        self.bus = can.Bus(interface=interface, channel=tag)
-        self.controller = can.Bus(interface=interface, channel=tag)  # the scratch controller's end
+        self.bus = can.Bus(interface=interface, channel=tag)  # the rehearsed node's end
+        self.peer = can.Bus(interface=interface, channel=tag)  # the scratch peer's end
         refresh = getattr(self.bus, "refresh_peers", None)
         if refresh is not None:
             refresh()  # unixcan: each end sees the other at once
-        self.ring = TelemetryRing.create(tag, PLANT_COLUMNS, RING_ROWS)
+        self.ring = TelemetryRing.create(tag, columns, RING_ROWS)
+
+    def close(self) -> None:
+        """Unlink the scratch ring and shut both ends of the scratch bus."""
+        self.ring.close_writer()
+        self.ring.unlink()
+        self.bus.shutdown()
+        self.peer.shutdown()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Rehearsal(_Scratch):
+    """The plant's scratch node, its bus and its ring, built before the run starts (``with`` closes them)."""
+
+    def __init__(self, sc: Scenario, interface: str = "virtual") -> None:
+        """``interface``: "virtual" or "unixcan", see :func:`scratch_interface`."""
+        from emulator.plant_node import PLANT_COLUMNS, PlantNode
+
+        super().__init__(interface, PLANT_COLUMNS)
+        self.sc = sc
+        self.controller = self.peer  # the scratch controller's end
         self.node = PlantNode(sc, self.bus, ring=self.ring)
         self.spec = frames.CURRENT_COMMAND
         self.cmd = can.Message(arbitration_id=self.spec.frame_id, is_extended_id=False,
@@ -77,15 +113,57 @@ class Rehearsal:
             k += 1
         return {"ticks": k, "late_commands": int(node.late_commands)}
 
-    def close(self) -> None:
-        """Unlink the scratch ring and shut the scratch bus."""
-        self.ring.close_writer()
-        self.ring.unlink()
-        self.bus.shutdown()
-        self.controller.shutdown()
 
-    def __enter__(self) -> Rehearsal:
-        return self
+class ControllerRehearsal(_Scratch):
+    """The controller's scratch node, its bus and its ring (``with`` closes them)."""
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    POLL_GUARD_NS = 8_000  # as the controller's serve loop: wake this long before a sample is due
+
+    def __init__(self, sc: Scenario, interface: str = "virtual") -> None:
+        """``interface``: "virtual" or "unixcan", see :func:`scratch_interface`."""
+        from firmware_model.node import ControllerNode, build_controller, controller_columns
+
+        super().__init__(interface, controller_columns(build_controller(sc)))
+        self.sc = sc
+        self.plant = self.peer  # the scratch plant's end
+        self.node = ControllerNode(sc, self.bus, ring=self.ring)
+        self.node.stall_at_k = -1  # an injected stall belongs to the run, never to its rehearsal
+        self.speed = frames.SPEED_FEEDBACK
+        self.current = frames.CURRENT_FEEDBACK
+        self.msg_speed = can.Message(arbitration_id=self.speed.frame_id, is_extended_id=False,
+                                     data=bytearray(self.speed.dlc))  # fmt: skip
+        self.msg_current = can.Message(arbitration_id=self.current.frame_id, is_extended_id=False,
+                                       data=bytearray(self.current.dlc))  # fmt: skip
+
+    def run(self, until_ns: int) -> dict[str, Any]:
+        """Feed the scratch controller one feedback pair per period until ``until_ns`` (CLOCK_MONOTONIC).
+
+        Each period: sleep until just before it is due, send CurrentFeedback then SpeedFeedback of
+        sample k (as the plant does; speed 0, i_q 0), let the node receive and answer them, and
+        drain its answer. Returns ``{"samples": n, "answered": m}``; m < n only if the node's
+        receive path lost a frame.
+        """
+        node, plant, bus = self.node, self.plant, self.bus
+        recv, handle, mono = bus.recv, node.handle, monotonic_ns
+        period_ns = int(round(self.sc.control_period * 1e9))
+        t0 = mono()
+        node.t0_ns = t0  # so the send-time bookkeeping of the run is rehearsed too
+        answered = 0
+        k = 0
+        while t0 + (k + 1) * period_ns < until_ns:
+            due = t0 + k * period_ns
+            now = mono()
+            if due - now > self.POLL_GUARD_NS:
+                time.sleep((due - now - self.POLL_GUARD_NS) * 1e-9)
+            while recv(0.0) is not None:  # the node polls for y_k until it is there
+                pass
+            self.current.struct.pack_into(self.msg_current.data, 0, k & 0xFFFF, 0, 0, 2, 0)
+            self.speed.struct.pack_into(self.msg_speed.data, 0, k & 0xFFFF, 0, 0)
+            plant.send(self.msg_current)
+            plant.send(self.msg_speed)
+            while (msg := recv(0.0)) is not None:
+                handle(msg, mono())
+            while (msg := plant.recv(0.0)) is not None:
+                answered += msg.arbitration_id == frames.CURRENT_COMMAND.frame_id
+            k += 1
+        return {"samples": k, "answered": answered}

@@ -110,6 +110,7 @@ class ControllerNode:
         self.tx_errors = 0
         self.stale_samples = 0
         self.feedback_timeouts = 0
+        self.rx_left_at_stop = 0  # frames still queued when the run stopped (never processed)
         self.status_counter = 0
         self.stop_requested = False
         self.t0_ns = 0
@@ -230,6 +231,7 @@ class ControllerNode:
             "missing_current_feedback": self.missing_current,
             "stale_samples": self.stale_samples,
             "feedback_timeouts": self.feedback_timeouts,
+            "rx_left_at_stop": self.rx_left_at_stop,
             "saturations": self.ctrl.sat_count,
             "saturations_by_site": dict(sat_counts) if sat_counts else {},
             "tx_dropped": getattr(self.bus, "tx_dropped", 0),
@@ -317,11 +319,24 @@ def serve(node: ControllerNode, clock: Any, feedback_timeout_s: float, plant_los
             return "interrupted" if _signalled else "stopped"
 
 
+def drain(bus: can.BusABC, limit: int = 100_000) -> int:
+    """Read and count the frames still queued on ``bus`` (at most ``limit``), without processing them.
+
+    Called once the run has stopped: a controller that fell behind leaves its backlog there, and
+    those samples are unanswered in signals.parquet; faults.json says how many frames that was.
+    """
+    n = 0
+    while n < limit and bus.recv(0.0) is not None:
+        n += 1
+    return n
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry of the controller process: ``python -m firmware_model.node --spec JSON``."""
     from emulator.node_process import start_node
-    from emulator.plant_node import _make_injector
+    from emulator.plant_node import REHEARSAL_GUARD_NS, _make_injector
     from emulator.realtime import configure_process
+    from emulator.rehearsal import ControllerRehearsal, scratch_interface
 
     st = start_node(argv, "pmsm-hil controller process (started by `pmsm-hil run`)", "ctrl_ring", _on_signal)
     spec, sc, clock, ring, bus = st.spec, st.scenario, st.clock, st.ring, st.bus
@@ -330,22 +345,32 @@ def main(argv: list[str] | None = None) -> int:
     warm = build_controller(sc)
     for i in range(200):
         warm.step(i << 10, 0, 0)
+    scratch = ControllerRehearsal(sc, scratch_interface(bus)) if sc.realtime.rehearse else None
     ring.prefault()
     sched = configure_process(cpu=spec.get("ctrl_cpu", spec.get("cpu")), fifo_priority=80 if sc.realtime.sched_fifo else None)
     clock["ctrl_pid"] = sched["pid"]
     clock["ctrl_ready"] = 1
     reason = "stopped"
+    rehearsal: dict[str, Any] = {}
     try:
         while clock["t0_ns"] == 0 and not clock["stop"] and not _signalled:
             time.sleep(0.001)
         node.t0_ns = clock["t0_ns"]
         if node.t0_ns:
+            if scratch is not None:  # sample 0 is due at T0: stop a few periods before it
+                rehearsal = scratch.run(node.t0_ns - REHEARSAL_GUARD_NS)
+            refresh = getattr(bus, "refresh_peers", None)
+            if refresh is not None:  # unixcan: scan the peer folder now, not in sample 0's send
+                refresh()
             timeout = max(10 * sc.control_period, 0.002)
             reason = serve(node, clock, timeout, plant_lost_s=0.5)
+            node.rx_left_at_stop = drain(bus)
     finally:
+        if scratch is not None:
+            scratch.close()
         ring.close_writer()
         node.state = STATE_STOPPED
-        report = {"reason": reason, "sched": sched, "counters": node.counters()}
+        report = {"reason": reason, "sched": sched, "rehearsal": rehearsal, "counters": node.counters()}
         with open(spec["ctrl_report"], "w") as f:
             json.dump(report, f)
         bus.shutdown()

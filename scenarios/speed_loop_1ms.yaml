@@ -1,6 +1,7 @@
-# A speed loop at 1 kHz, the common rate over a real classical CAN bus (and what the ~15x slower
-# vcan guest keeps up with). The default gains are tuned for 10 kHz: at Ts = 1 ms the reaching
-# rate k·Ts and the ESO's ω_o·Ts must be smaller, so this case retunes the integral SMC
+# A speed loop at 1 kHz, the common rate over a real classical CAN bus. (The software-emulated vcan
+# guest cannot keep 1 kHz: its plant tick takes ~1.2 ms; tests/pair/test_vcan_pair.py runs this at
+# 4 ms.) The default gains are tuned for 10 kHz: at Ts = 1 ms the reaching rate k·Ts and the ESO's
+# ω_o·Ts must be smaller, so this case retunes the integral SMC
 # (measured in lockstep: rise 5.8 ms, overshoot 3.6 %, dip 137 r/min at the 1.2 N·m step, recovery 19 ms).
 name: speed_loop_1ms
 description: paper_dist at a 1 ms control period (RK4 substep stays 10 us), integral SMC retuned for 1 kHz

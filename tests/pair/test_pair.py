@@ -202,6 +202,24 @@ def test_injected_faults_are_counted_and_never_crash(tmp_path):
     assert abs(sig["w"][-1] - 73.3) < 2.0  # and the loop still holds the speed
 
 
+def test_a_controller_behind_at_the_end_accounts_for_every_frame_the_plant_sent(tmp_path):
+    """The controller hangs 100 ms from 30 ms before the end: the run stops while it is behind.
+    Conservation on the bus: every frame the plant sent was received by the controller, left in
+    its queue when the run stopped, or refused by the full queue (counted as dropped by the plant)."""
+    rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.3", "--viz", "off", "--interface", "unixcan",
+                               "--channel", channel(), "--set", "faults.controller_stall={at_s: 0.27, duration_ms: 100}")  # fmt: skip
+    assert rc == 0, out
+    faults = json.loads((run_dir / "faults.json").read_text())
+    cols = ["k", "ctrl_processed", "tx_0x110", "tx_0x120", "tx_0x701"]
+    sig = pq.read_table(run_dir / "signals.parquet", columns=cols).to_pydict()
+    sent = sum(int(sig[c][-1]) for c in cols[2:])  # the plant's cumulative transmissions per CAN ID
+    assert sent == 2 * 3000 + 3  # two feedback frames per tick, PlantStatus at 10 Hz
+    ctrl, plant = faults["controller"], faults["plant"]
+    assert ctrl["rx_left_at_stop"] > 0 and plant["tx_dropped"] > 0  # it was behind, its queue full
+    assert ctrl["rx_frames"] + ctrl["rx_left_at_stop"] + plant["tx_dropped"] == sent
+    assert sum(sig["ctrl_processed"]) == ctrl["samples"] < 3000 - 200  # the stalled samples stay unanswered
+
+
 def test_killing_the_plant_stops_the_controller_cleanly(tmp_path):
     p, out_dir = _start(tmp_path, "paper_dist", "--duration", "5", "--viz", "off", "--channel", channel(),
                         "--interface", "unixcan")  # fmt: skip

@@ -1,5 +1,6 @@
-"""The rehearsal before T0 (emulator.rehearsal): it steps the plant's real tick code at the run's
-period on scratch objects, takes the normal command path, and leaves nothing behind."""
+"""The rehearsals before T0 (emulator.rehearsal): the plant's steps its real tick code, the
+controller's feeds its real per-sample code, at the run's period on scratch objects; each takes
+the normal path (commands answered, not the watchdog's) and leaves nothing behind."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from canbus.unixcan import channel_folder
 from emulator import kernel
 from emulator.config import load_scenario
 from emulator.realtime import monotonic_ns
-from emulator.rehearsal import Rehearsal
+from emulator.rehearsal import ControllerRehearsal, Rehearsal
 from tests.conftest import run_cli
 
 
@@ -34,6 +35,29 @@ def test_rehearsal_steps_the_tick_at_the_period_and_takes_its_commands(interface
     assert after == before  # its ring is unlinked, its unixcan channel folder removed
 
 
+def _leftovers() -> set[str]:
+    return set(glob.glob("/dev/shm/*")) | set(glob.glob(str(channel_folder("pmsmhil-rehearsal-*"))))
+
+
+@pytest.mark.parametrize("interface", ["virtual", "unixcan"])
+def test_controller_rehearsal_answers_every_sample_on_time_and_never_stalls(interface):
+    # the scenario injects a 50 ms controller stall at sample 10: that fault belongs to the run only
+    sc = load_scenario("paper_dist", {"duration": 1.0, "faults": {"controller_stall": {"at_s": 1e-3, "duration_ms": 50}}})
+    before = _leftovers()
+    with ControllerRehearsal(sc, interface) as scratch:
+        t0 = monotonic_ns()
+        res = scratch.run(t0 + 30_000_000)
+        elapsed = monotonic_ns() - t0
+        node = scratch.node
+        assert node.samples == res["samples"]  # every feedback pair reached the compute path once
+        assert node.missing_current == 0 and node.stale_samples == 0 and node.rx_bad == 0
+        assert node.events == []  # no injected stall
+    assert elapsed < 30_000_000 + 5_000_000  # it stops on time (a 50 ms stall would not)
+    assert 30 <= res["samples"] <= 300  # paced at 100 µs: ~300 in 30 ms, never more
+    assert res["answered"] == res["samples"]  # one CurrentCommand back for every sample
+    assert _leftovers() == before
+
+
 def test_a_run_rehearses_and_none_of_the_scratch_frames_reach_the_controller(tmp_path):
     rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.5", "--viz", "off",
                                "--interface", "unixcan", "--channel", f"reh-{uuid.uuid4().hex[:6]}")  # fmt: skip
@@ -43,10 +67,15 @@ def test_a_run_rehearses_and_none_of_the_scratch_frames_reach_the_controller(tmp
     assert timing["plant"]["rehearsal"]["ticks"] > 50  # it ran, in the ~50 ms before T0
     # the plant sends two feedback frames per tick and a 10 Hz status frame: anything more that the
     # controller received would be the scratch node's (hundreds of ticks, two frames each)
-    ctrl_rx = json.loads((run_dir / "faults.json").read_text())["controller"]["rx_frames"]
-    assert ctrl_rx <= 2 * ticks + ticks // 1000 + 1
+    faults = json.loads((run_dir / "faults.json").read_text())
+    assert faults["controller"]["rx_frames"] <= 2 * ticks + ticks // 1000 + 1
+    # and the controller rehearsed too: the plant received only the run's commands and 10 Hz status
+    assert timing["controller"]["rehearsal"]["samples"] > 50
+    assert timing["controller"]["rehearsal"]["answered"] == timing["controller"]["rehearsal"]["samples"]
+    assert faults["plant"]["rx_frames"] <= ticks + ticks // 1000 + 1
 
 
-def test_rehearsal_never_uses_the_runs_own_kind_of_bus():
+@pytest.mark.parametrize("kind", [Rehearsal, ControllerRehearsal])
+def test_rehearsal_never_uses_the_runs_own_kind_of_bus(kind):
     with pytest.raises(ValueError, match="virtual or unixcan"):
-        Rehearsal(load_scenario("paper_dist", {"duration": 1.0}), "socketcan")
+        kind(load_scenario("paper_dist", {"duration": 1.0}), "socketcan")
