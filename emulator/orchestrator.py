@@ -237,7 +237,7 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     return RunOutcome(run_dir=run_dir, status=status, message=message, summary=summary)
 
 
-RECORDING_BYTES_PER_TICK = 1400  # recording.rrd grows ~14 MB per s at 10 kHz (measured: 128 MB per 10 s)
+RECORDING_BYTES_PER_TICK = 1400  # [B] upper bound: ~1280 B per tick if every series changed every tick (128 MB per 10 s before thinning); ~940 B thinned (viz.send)
 SPOOL_DIR = Path("/dev/shm")
 SPOOL_SHARE = 0.25  # spool only if the whole recording fits in this share of the tmpfs's free space
 

@@ -113,6 +113,7 @@ class _RingFeed:
     rows: int = 0
     lost: int = 0
     styled: set[str] = field(default_factory=set)
+    last: dict[str, float] = field(default_factory=dict)  # entity path -> last value sent (send.rows_to_send)
 
 
 class _Stop:
@@ -177,6 +178,8 @@ class VizSession:
                 ik=ring.columns.index("k"), it=ring.columns.index("t")))
         self.send_ms: list[float] = []
         self.batch_rows: list[int] = []
+        self.scalar_rows = 0  # rows of all series read from the rings
+        self.scalar_rows_sent = 0  # of which sent (the others equal both neighbours)
 
     def all_closed(self) -> bool:
         return all(f.ring.closed for f in self.feeds)
@@ -195,6 +198,7 @@ class VizSession:
             f.cursor, rows, lost = f.ring.read_since(f.cursor)
             if lost:
                 f.lost += lost
+                f.last.clear()  # the rows before the gap say nothing about the rows after it
                 k_first = rows[0, f.ik] if len(rows) else float(f.cursor)
                 t_first = rows[0, f.it] if len(rows) else 0.0
                 send_texts(self.rec, "/events", index_columns(np.array([k_first]), np.array([t_first])),
@@ -205,9 +209,9 @@ class VizSession:
                 cols = np.ascontiguousarray(rows[a : a + MAX_ROWS_PER_SEND].T)  # contiguous per column
                 index = index_columns(cols[f.ik], cols[f.it])
                 for s, j in zip(f.series, f.col, strict=True):
-                    send_scalars(self.rec, s.path, index, cols[j])
+                    self._send_thinned(f, s.path, index, cols[j])
                 for s, values in f.row_derived.compute(cols):
-                    send_scalars(self.rec, s.path, index, values)
+                    self._send_thinned(f, s.path, index, values)
             ev = f.events.feed(rows)
             if ev:
                 index = index_columns(np.array([e.k for e in ev]), np.array([e.t for e in ev]))
@@ -226,12 +230,27 @@ class VizSession:
             self.batch_rows.append(total)
         return total
 
+    def _send_thinned(self, f: _RingFeed, path: str, index: list, values: np.ndarray) -> None:
+        """Send one series' batch without the rows that equal both neighbours (viz.send.rows_to_send)."""
+        from viz.send import rows_to_send, send_scalars, subset
+
+        keep = rows_to_send(values, f.last.get(path))
+        f.last[path] = float(values[-1])
+        self.scalar_rows += len(values)
+        if keep is None:
+            send_scalars(self.rec, path, index, values)
+            self.scalar_rows_sent += len(values)
+        else:
+            send_scalars(self.rec, path, subset(index, keep), np.ascontiguousarray(values[keep]))
+            self.scalar_rows_sent += int(keep.sum())
+
     def stats(self) -> dict[str, object]:
         ms = np.array(self.send_ms) if self.send_ms else np.zeros(1)
         return {
             "rings": {f.name: {"role": f.role, "rows": f.rows, "lost": f.lost, "series": len(f.series)}
                       for f in self.feeds},
             "batches": len(self.send_ms),
+            "scalar_rows": {"read": self.scalar_rows, "sent": self.scalar_rows_sent},
             "rows_per_batch_mean": float(np.mean(self.batch_rows)) if self.batch_rows else 0.0,
             "send_ms": {"mean": float(ms.mean()), "p50": float(np.percentile(ms, 50)),
                         "p99": float(np.percentile(ms, 99)), "max": float(ms.max())},

@@ -1,6 +1,7 @@
 """Read a .rrd back with Rerun's own reader (``rerun.chunk.RrdReader``), for tests and tools.
 
-    read_scalars(path)  -> {entity_path: (tick int64 array, values float64 array)}
+    read_scalars(path)  -> {entity_path: (tick int64 array, values float64 array)}   (rows as stored)
+    latest_at(ticks, values, at) -> the value of a series at every tick of ``at``
     read_texts(path)    -> {entity_path: (tick array, [text], [level])}
     read_labels(path)   -> {entity_path: legend name}   (static SeriesLines names)
     blueprint_count(path) -> number of blueprint stores in the file
@@ -21,7 +22,7 @@ import pyarrow as pa
 if TYPE_CHECKING:
     from rerun.chunk import Chunk
 
-__all__ = ["blueprint_count", "read_labels", "read_scalars", "read_texts"]
+__all__ = ["blueprint_count", "latest_at", "read_labels", "read_scalars", "read_texts"]
 
 _SCALARS = "Scalars:scalars"
 _TEXT = "TextLog:text"
@@ -68,6 +69,17 @@ def read_scalars(path: str | Path, timeline: str = "tick") -> dict[str, tuple[np
         vals = np.concatenate([v for _, v in lst])
         order = np.argsort(idx, kind="stable")
         out[ent] = (idx[order], vals[order])
+    return out
+
+
+def latest_at(ticks: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The series (``ticks`` ascending, ``values``) at every tick of ``at``: the value of its latest
+    row at or before that tick (NaN before its first row): Rerun's latest-at semantics, with which
+    its viewer reads a series at a time; the viz thins series on that basis (viz.send.rows_to_send)."""
+    pos = np.searchsorted(ticks, at, side="right") - 1
+    out = np.full(len(at), np.nan)
+    ok = pos >= 0
+    out[ok] = values[pos[ok]]
     return out
 
 

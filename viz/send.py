@@ -8,6 +8,12 @@ protocol that ``send_columns`` consumes (``timeline_name``/``as_arrow_array`` an
 ``component_descriptor``/``as_arrow_array``).
 
 Timelines: ``tick`` (sequence, from column ``k``) and ``sim_time`` (duration, from ``t`` in s).
+
+Lossless thinning (:func:`rows_to_send`): a row that equals both its neighbours is left out. Rerun
+answers a query at any tick with the latest value at or before it, and draws a line between the
+rows it has, so a run of equal values kept at its two ends reads and draws exactly as before. Most
+counters, states and flags (overruns, drive state, T_L, ω_ref, late, …) then cost a few rows per
+run instead of one per tick: a third of the scalar rows of a run.
 """
 
 from __future__ import annotations
@@ -20,7 +26,8 @@ import rerun as rr
 
 from viz.entities import Series
 
-__all__ = ["ColorPicker", "Index", "index_columns", "log_series_style", "send_scalars", "send_texts"]
+__all__ = ["ColorPicker", "Index", "index_columns", "log_series_style", "rows_to_send", "send_scalars",
+           "send_texts", "subset"]
 
 _SCALARS = rr.Scalars.descriptor_scalars()
 _offsets: dict[int, pa.Array] = {}  # unit-length list offsets 0..n, by n (batches repeat their size)
@@ -90,6 +97,32 @@ def index_columns(k: np.ndarray, t: np.ndarray) -> list[Index]:
     tick = pa.array(np.rint(k).astype(np.int64), pa.int64())
     ns = np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64).view("timedelta64[ns]")
     return [Index("tick", tick), Index("sim_time", pa.array(ns, pa.duration("ns")))]
+
+
+def rows_to_send(values: np.ndarray, prev: float | None) -> np.ndarray | None:
+    """Mask of the rows of one series' batch that must be sent, or None when all of them must.
+
+    A row is left out when it equals the row before it and the row after it; ``prev`` is the
+    previous batch's last value of the series (None after a gap or at the start: then the first
+    row is always sent). The last row of a batch is always sent (its successor is not known yet),
+    so the newest value is in the recording at once. NaN never equals anything: always sent.
+    """
+    n = len(values)
+    if n == 0:
+        return None
+    same_prev = np.empty(n, dtype=bool)
+    same_prev[0] = prev is not None and values[0] == prev
+    np.equal(values[1:], values[:-1], out=same_prev[1:])
+    same_next = np.zeros(n, dtype=bool)
+    same_next[:-1] = same_prev[1:]
+    keep = ~(same_prev & same_next)
+    return None if keep.all() else keep
+
+
+def subset(index: list[Index], keep: np.ndarray) -> list[Index]:
+    """The rows ``keep`` (bool mask) of every timeline column of ``index``."""
+    mask = pa.array(keep, pa.bool_())
+    return [Index(ix.timeline_name(), ix.as_arrow_array().filter(mask)) for ix in index]
 
 
 def send_scalars(rec: rr.RecordingStream, path: str, index: list[Index], values: np.ndarray) -> None:

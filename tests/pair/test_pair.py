@@ -191,15 +191,15 @@ def test_injected_faults_are_counted_and_never_crash(tmp_path):
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
     inj = faults["controller"]["faults_injected"]
-    assert inj["dropped"] > 10 and inj["delayed"] > 10
-    assert sum(v for k, v in inj.items() if k.startswith("corrupt_")) > 10
-    assert faults["plant"]["rx_bad"] > 0  # malformed commands seen and refused, not applied
+    assert inj["dropped"] > 10 and inj["delayed"] > 10, inj
+    assert sum(v for k, v in inj.items() if k.startswith("corrupt_")) > 10, inj
+    assert faults["plant"]["rx_bad"] > 0, faults["plant"]  # malformed commands seen and refused, not applied
     ev = [e["text"] for e in faults["controller"]["events"]]
-    assert any("stall" in t for t in ev)
+    assert any("stall" in t for t in ev), ev
     sig = pq.read_table(run_dir / "signals.parquet", columns=["late", "k", "w"]).to_pydict()
     assert len(sig["k"]) == 6000
-    assert sum(sig["late"]) > 50  # the stall (50 ticks) alone holds stale commands
-    assert abs(sig["w"][-1] - 73.3) < 2.0  # and the loop still holds the speed
+    assert sum(sig["late"]) > 50, out  # the stall (50 ticks) alone holds stale commands
+    assert abs(sig["w"][-1] - 73.3) < 2.0, (sig["w"][-20:], out)  # and the loop still holds the speed
 
 
 def test_a_controller_behind_at_the_end_accounts_for_every_frame_the_plant_sent(tmp_path):

@@ -16,13 +16,16 @@ import pyarrow.parquet as pq
 import pytest
 
 from tests.conftest import REPO, run_cli
-from viz.rrd_read import read_scalars
+from viz.rrd_read import latest_at, read_scalars
 
 CHECKED = {  # signals.parquet column -> entity path
     "w": "/speed/true",
     "i_q": "/currents/i_q",
     "iq_ref": "/currents/iq_ref",
     "u_q": "/voltages/u_q",
+    "T_L": "/load/T_L",  # two steps in a run: thinned to a few rows
+    "w_ref": "/speed/reference",
+    "overruns": "/timing/misses/plant/overruns",
 }
 
 
@@ -35,11 +38,16 @@ def _check(run_dir, *, complete: bool) -> int:
         ticks, vals = scalars[ent]
         want = np.asarray(sig[col], dtype=float)
         have = np.nonzero(np.isfinite(want))[0]
-        if complete:
-            np.testing.assert_array_equal(np.unique(ticks), have)  # every tick, once
-        else:
-            assert len(np.unique(ticks)) >= 0.99 * len(have)  # Ctrl-C: all the viz had before the signal
+        assert np.all(np.diff(ticks) > 0)  # each tick once
         np.testing.assert_array_equal(vals, want[ticks])  # the very same float64 values
+        # every tick reads back (latest-at) as signals.parquet: rows equal to both neighbours are
+        # left out of the recording (viz.send), the others are there
+        upto = have[have <= ticks[-1]]
+        if complete:
+            assert ticks[-1] == have[-1]
+        else:
+            assert len(upto) >= 0.99 * len(have)  # Ctrl-C: all the viz had before the signal
+        np.testing.assert_array_equal(latest_at(ticks, vals, upto), want[upto])
     return n
 
 
@@ -48,6 +56,8 @@ def test_recording_equals_signals(tmp_path):
                                "--interface", "unixcan")  # fmt: skip
     assert rc == 0, out
     assert _check(run_dir, complete=True) == 5000
+    t_l_rows = len(read_scalars(run_dir / "recording.rrd")["/load/T_L"][0])
+    assert t_l_rows < 50  # thinned: its steps and the batch ends, not 5000 rows
 
 
 def test_recording_after_ctrl_c(tmp_path):

@@ -20,7 +20,7 @@ from rerun.chunk import RrdReader
 
 from viz.entities import map_columns, ring_role
 from viz.ring import TelemetryRing
-from viz.rrd_read import blueprint_count, read_labels, read_scalars, read_texts
+from viz.rrd_read import blueprint_count, latest_at, read_labels, read_scalars, read_texts
 
 # Paths the brief names, written independently of viz/entities.py.
 REQUIRED = {
@@ -70,20 +70,29 @@ def _writer(name: str, kind: str, rows: int, rate: float, close: bool) -> subpro
 
 def _check_rows(rrd: Path, rings: list[tuple[str, str]], n_min: int, n_exact: int | None,
                 converted: bool = False) -> dict:
-    """Every mapped column of every ring: ticks 0..n-1 present once, values equal to the written rows."""
+    """Every mapped column of every ring reads back, at every tick 0..n-1 (latest-at), as the row
+    written; rows are left out only where they equal the kept row after them (viz.send thinning),
+    and the series that change every row keep every row."""
     scal = read_scalars(rrd)
     if len(rings) == 2:
         assert set(scal) >= REQUIRED, sorted(REQUIRED - set(scal))
     taken: set[str] = set()
     for name, kind in rings:
         cols = synth.columns(kind)
-        n = len(scal[map_columns(ring_role(name, cols), cols, set())[0].path][0])
+        series = map_columns(ring_role(name, cols), cols, taken, torque_from_eso=converted)
+        n = max(int(scal[s.path][0][-1]) for s in series) + 1  # a batch's last row is always sent
         assert n >= n_min and (n_exact is None or n == n_exact)
         exp = synth.expected(kind, n)
-        for s in map_columns(ring_role(name, cols), cols, taken, torque_from_eso=converted):
+        for s in series:
             ticks, vals = scal[s.path]
-            np.testing.assert_array_equal(ticks, np.arange(n), err_msg=s.path)
-            np.testing.assert_array_equal(vals, exp[:, cols.index(s.column)], err_msg=s.path)
+            want = exp[:, cols.index(s.column)]
+            assert ticks[0] == 0 and np.all(np.diff(ticks) > 0), s.path
+            np.testing.assert_array_equal(latest_at(ticks, vals, np.arange(n)), want, err_msg=s.path)
+            dropped = np.setdiff1d(np.arange(n), ticks)
+            if len(dropped):
+                np.testing.assert_array_equal(vals[np.searchsorted(ticks, dropped)], want[dropped], err_msg=s.path)
+            if np.all(want[1:] != want[:-1]):
+                assert len(ticks) == n, s.path
     return scal
 
 
@@ -124,9 +133,14 @@ def test_save_mode_records_every_row(new_ring_name, tmp_path: Path) -> None:
     # Derived per-row series, against values computed here from the written rows.
     k = np.arange(n)
     crow = synth.expected("ctrl", n)
-    np.testing.assert_array_equal(scal["/load/eso"][1], -synth.J * crow[:, synth.CTRL_COLUMNS.index("eso_d")])
-    np.testing.assert_allclose(scal["/timing/ctrl/rx_after_tk_us"][1], 5.0 + k % 17, atol=1e-6)
-    np.testing.assert_array_equal(scal["/timing/misses/ctrl/deadline_misses"][1], np.cumsum(k % 251 == 0))
+    def at_every_tick(path: str) -> np.ndarray:
+        return latest_at(*scal[path], k)
+
+    np.testing.assert_array_equal(at_every_tick("/load/eso"), -synth.J * crow[:, synth.CTRL_COLUMNS.index("eso_d")])
+    np.testing.assert_allclose(at_every_tick("/timing/ctrl/rx_after_tk_us"), 5.0 + k % 17, atol=1e-6)
+    np.testing.assert_array_equal(at_every_tick("/timing/misses/ctrl/deadline_misses"), np.cumsum(k % 251 == 0))
+    assert len(scal["/timing/misses/ctrl/deadline_misses"][0]) < n // 50  # a counter: thinned to its steps
+    assert done["scalar_rows"]["sent"] < done["scalar_rows"]["read"]
     assert all(len(scal[p][0]) == n for p in ("/load/eso", "/timing/ctrl/send_after_tk_us"))
     # sim_time is the duration timeline from t (ns).
     st_ticks, _ = read_scalars(rrd, timeline="sim_time")["/speed/measured"]
