@@ -117,14 +117,13 @@ class Rehearsal(_Scratch):
 class ControllerRehearsal(_Scratch):
     """The controller's scratch node, its bus and its ring (``with`` closes them)."""
 
-    POLL_GUARD_NS = 8_000  # as the controller's serve loop: wake this long before a sample is due
-
     def __init__(self, sc: Scenario, interface: str = "virtual") -> None:
         """``interface``: "virtual" or "unixcan", see :func:`scratch_interface`."""
-        from firmware_model.node import ControllerNode, build_controller, controller_columns
+        from firmware_model.node import POLL_GUARD_NS, ControllerNode, build_controller, controller_columns
 
         super().__init__(interface, controller_columns(build_controller(sc)))
         self.sc = sc
+        self.poll_guard_ns = POLL_GUARD_NS  # as the serve loop: wake this long before a sample is due
         self.plant = self.peer  # the scratch plant's end
         self.node = ControllerNode(sc, self.bus, ring=self.ring)
         self.node.stall_at_k = -1  # an injected stall belongs to the run, never to its rehearsal
@@ -153,8 +152,8 @@ class ControllerRehearsal(_Scratch):
         while t0 + (k + 1) * period_ns < until_ns:
             due = t0 + k * period_ns
             now = mono()
-            if due - now > self.POLL_GUARD_NS:
-                time.sleep((due - now - self.POLL_GUARD_NS) * 1e-9)
+            if due - now > self.poll_guard_ns:
+                time.sleep((due - now - self.poll_guard_ns) * 1e-9)
             while recv(0.0) is not None:  # the node polls for y_k until it is there
                 pass
             self.current.struct.pack_into(self.msg_current.data, 0, k & 0xFFFF, 0, 0, 2, 0)

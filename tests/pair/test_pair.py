@@ -245,18 +245,19 @@ def test_sigterm_to_the_orchestrator(tmp_path):
     kids = _child_pids(p.pid)
     t0 = time.time()
     p.send_signal(signal.SIGTERM)  # to the orchestrator only: it must stop its children itself
-    p.communicate(timeout=60)
-    assert p.returncode == 130
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 130, (p.returncode, stdout, stderr)
     assert time.time() - t0 < 20
     time.sleep(1.0)
     for pid in kids:
         st = Path(f"/proc/{pid}/status")
-        assert not st.exists() or "zombie" in st.read_text().lower()
+        assert not st.exists() or "zombie" in st.read_text().lower(), (pid, st.read_text())
     n = pq.read_metadata(run_dir / "signals.parquet").num_rows
     for fmt in ("blf", "asc", "log"):
         with can.LogReader(str(run_dir / f"bus.{fmt}")) as reader:
             count = sum(1 for _ in reader)
-        assert count >= 3 * n - 10, fmt  # two feedback frames and one command per tick, in every format
+        # two feedback frames and one command per tick, in every format
+        assert count >= 3 * n - 10, (fmt, count, n, (run_dir / "faults.json").read_text())
 
 
 def test_a_pair_that_is_not_ready_in_time_is_stopped_and_named(tmp_path):
