@@ -425,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry of the plant process: ``python -m emulator.plant_node --spec JSON``."""
     from emulator import kernel
     from emulator.node_process import start_node
-    from emulator.rehearsal import Rehearsal, scratch_interface
+    from emulator.rehearsal import Rehearsal, close_scratch, scratch_interface
 
     st = start_node(argv, "pmsm-hil plant process (started by `pmsm-hil run`)", "plant_ring", _on_signal)
     spec, sc, clock, ring, bus = st.spec, st.scenario, st.clock, st.ring, st.bus
@@ -433,15 +433,17 @@ def main(argv: list[str] | None = None) -> int:
     injector = _make_injector(sc, "plant")
     node = PlantNode(sc, bus, ring=ring, frame_log=flog, injector=injector)
     kernel.warm_up()
-    scratch = Rehearsal(sc, scratch_interface(bus)) if sc.realtime.rehearse else None  # built now: T0 is ~50 ms ahead
-    ring.prefault()  # buffers preallocated *and* mapped: no page fault in the loop
-    flog.prefault()
-    sched = configure_process(cpu=spec.get("cpu"), fifo_priority=80 if sc.realtime.sched_fifo else None)
-    clock["plant_pid"] = sched["pid"]
-    clock["plant_ready"] = 1
+    scratch: Rehearsal | None = None
+    sched: dict[str, Any] = {}
     reason = "stopped"
     rehearsal: dict[str, Any] = {}
     try:
+        scratch = Rehearsal(sc, scratch_interface(bus)) if sc.realtime.rehearse else None  # built now: T0 is ~50 ms ahead
+        ring.prefault()  # buffers preallocated *and* mapped: no page fault in the loop
+        flog.prefault()
+        sched = configure_process(cpu=spec.get("cpu"), fifo_priority=80 if sc.realtime.sched_fifo else None)
+        clock["plant_pid"] = sched["pid"]
+        clock["plant_ready"] = 1
         while clock["t0_ns"] == 0 and not clock["stop"] and not _signalled:
             import time
 
@@ -458,8 +460,6 @@ def main(argv: list[str] | None = None) -> int:
                 refresh()
             reason = run_paced(node, clock, sc.n_ticks, sc.realtime.spin_us)
     finally:
-        if scratch is not None:
-            scratch.close()
         ring.close_writer()
         node.state = STATE_STOPPED
         report = {
@@ -472,6 +472,7 @@ def main(argv: list[str] | None = None) -> int:
         with open(spec["plant_report"], "w") as f:
             json.dump(report, f)
         bus.shutdown()
+        close_scratch(scratch, "plant")
     return 0 if reason in ("completed", "stopped") else 130
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import sys
 import time
 from typing import Any, Self
 
@@ -42,6 +43,17 @@ def scratch_interface(bus: can.BusABC) -> str:
     return "unixcan" if isinstance(bus, UnixCanBus) else "virtual"
 
 
+def close_scratch(scratch: _Scratch | None, who: str) -> None:
+    """Close a node's rehearsal at the very end of its process; a failure is one line on stderr
+    (the run's report is written by then), never an exception that would hide the run's own."""
+    if scratch is None:
+        return
+    try:
+        scratch.close()
+    except Exception as exc:  # reported, and the process is ending anyway
+        print(f"{who}: closing the rehearsal failed: {exc}", file=sys.stderr)
+
+
 class _Scratch:
     """A private bus with two ends (the rehearsed node's and its scratch peer's) and a ring."""
 
@@ -51,19 +63,31 @@ class _Scratch:
         if interface not in ("virtual", "unixcan"):
             raise ValueError(f"rehearsal: interface must be virtual or unixcan, got {interface!r}")
         tag = f"pmsmhil-rehearsal-{os.getpid()}-{secrets.token_hex(3)}"
-        self.bus = can.Bus(interface=interface, channel=tag)  # the rehearsed node's end
-        self.peer = can.Bus(interface=interface, channel=tag)  # the scratch peer's end
-        refresh = getattr(self.bus, "refresh_peers", None)
-        if refresh is not None:
-            refresh()  # unixcan: each end sees the other at once
-        self.ring = TelemetryRing.create(tag, columns, RING_ROWS)
+        self.bus: can.BusABC | None = None
+        self.peer: can.BusABC | None = None
+        self.ring: Any = None
+        try:
+            self.bus = can.Bus(interface=interface, channel=tag)  # the rehearsed node's end
+            self.peer = can.Bus(interface=interface, channel=tag)  # the scratch peer's end
+            refresh = getattr(self.bus, "refresh_peers", None)
+            if refresh is not None:
+                refresh()  # unixcan: each end sees the other at once
+            self.ring = TelemetryRing.create(tag, columns, RING_ROWS)
+        except BaseException:
+            self.close()  # nothing half-built is left behind (its names carry a random token)
+            raise
 
     def close(self) -> None:
-        """Unlink the scratch ring and shut both ends of the scratch bus."""
-        self.ring.close_writer()
-        self.ring.unlink()
-        self.bus.shutdown()
-        self.peer.shutdown()
+        """Unlink the scratch ring and shut both ends of the scratch bus (whatever of them exists)."""
+        if self.ring is not None:
+            self.ring.close_writer()
+            self.ring.unlink()
+            self.ring.close()
+            self.ring = None
+        for end in (self.bus, self.peer):
+            if end is not None:
+                end.shutdown()
+        self.bus = self.peer = None
 
     def __enter__(self) -> Self:
         return self
@@ -82,7 +106,11 @@ class Rehearsal(_Scratch):
         super().__init__(interface, PLANT_COLUMNS)
         self.sc = sc
         self.controller = self.peer  # the scratch controller's end
-        self.node = PlantNode(sc, self.bus, ring=self.ring)
+        try:
+            self.node = PlantNode(sc, self.bus, ring=self.ring)
+        except BaseException:
+            self.close()
+            raise
         self.spec = frames.CURRENT_COMMAND
         self.cmd = can.Message(arbitration_id=self.spec.frame_id, is_extended_id=False,
                                data=bytearray(self.spec.dlc))  # fmt: skip
@@ -125,7 +153,11 @@ class ControllerRehearsal(_Scratch):
         self.sc = sc
         self.poll_guard_ns = POLL_GUARD_NS  # as the serve loop: wake this long before a sample is due
         self.plant = self.peer  # the scratch plant's end
-        self.node = ControllerNode(sc, self.bus, ring=self.ring)
+        try:
+            self.node = ControllerNode(sc, self.bus, ring=self.ring)
+        except BaseException:
+            self.close()
+            raise
         self.node.stall_at_k = -1  # an injected stall belongs to the run, never to its rehearsal
         self.speed = frames.SPEED_FEEDBACK
         self.current = frames.CURRENT_FEEDBACK
@@ -139,19 +171,25 @@ class ControllerRehearsal(_Scratch):
 
         Each period: sleep until just before it is due, send CurrentFeedback then SpeedFeedback of
         sample k (as the plant does; speed 0, i_q 0), let the node receive and answer them, and
-        drain its answer. Returns ``{"samples": n, "answered": m}``; m < n only if the node's
-        receive path lost a frame.
+        drain its answer. Periods missed (the process was not running) are skipped, as the plant's
+        pacer skips them, so a stall never makes it run past ``until_ns``. Returns
+        ``{"samples": n, "answered": m}``; m < n only if the node's receive path lost a frame.
         """
         node, plant, bus = self.node, self.plant, self.bus
         recv, handle, mono = bus.recv, node.handle, monotonic_ns
         period_ns = int(round(self.sc.control_period * 1e9))
         t0 = mono()
         node.t0_ns = t0  # so the send-time bookkeeping of the run is rehearsed too
-        answered = 0
+        answered = samples = 0
         k = 0
-        while t0 + (k + 1) * period_ns < until_ns:
-            due = t0 + k * period_ns
+        while True:
             now = mono()
+            due = t0 + k * period_ns
+            if now - due >= period_ns:  # behind: skip the periods missed
+                k = (now - t0) // period_ns
+                due = t0 + k * period_ns
+            if due + period_ns >= until_ns:
+                break
             if due - now > self.poll_guard_ns:
                 time.sleep((due - now - self.poll_guard_ns) * 1e-9)
             while recv(0.0) is not None:  # the node polls for y_k until it is there
@@ -164,5 +202,6 @@ class ControllerRehearsal(_Scratch):
                 handle(msg, mono())
             while (msg := plant.recv(0.0)) is not None:
                 answered += msg.arbitration_id == frames.CURRENT_COMMAND.frame_id
+            samples += 1
             k += 1
-        return {"samples": k, "answered": answered}
+        return {"samples": samples, "answered": answered}

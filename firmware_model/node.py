@@ -336,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
     from emulator.node_process import start_node
     from emulator.plant_node import REHEARSAL_GUARD_NS, _make_injector
     from emulator.realtime import configure_process
-    from emulator.rehearsal import ControllerRehearsal, scratch_interface
+    from emulator.rehearsal import ControllerRehearsal, close_scratch, scratch_interface
 
     st = start_node(argv, "pmsm-hil controller process (started by `pmsm-hil run`)", "ctrl_ring", _on_signal)
     spec, sc, clock, ring, bus = st.spec, st.scenario, st.clock, st.ring, st.bus
@@ -345,14 +345,16 @@ def main(argv: list[str] | None = None) -> int:
     warm = build_controller(sc)
     for i in range(200):
         warm.step(i << 10, 0, 0)
-    scratch = ControllerRehearsal(sc, scratch_interface(bus)) if sc.realtime.rehearse else None
-    ring.prefault()
-    sched = configure_process(cpu=spec.get("ctrl_cpu", spec.get("cpu")), fifo_priority=80 if sc.realtime.sched_fifo else None)
-    clock["ctrl_pid"] = sched["pid"]
-    clock["ctrl_ready"] = 1
+    scratch: ControllerRehearsal | None = None
+    sched: dict[str, Any] = {}
     reason = "stopped"
     rehearsal: dict[str, Any] = {}
     try:
+        scratch = ControllerRehearsal(sc, scratch_interface(bus)) if sc.realtime.rehearse else None
+        ring.prefault()
+        sched = configure_process(cpu=spec.get("ctrl_cpu", spec.get("cpu")), fifo_priority=80 if sc.realtime.sched_fifo else None)
+        clock["ctrl_pid"] = sched["pid"]
+        clock["ctrl_ready"] = 1
         while clock["t0_ns"] == 0 and not clock["stop"] and not _signalled:
             time.sleep(0.001)
         node.t0_ns = clock["t0_ns"]
@@ -366,14 +368,13 @@ def main(argv: list[str] | None = None) -> int:
             reason = serve(node, clock, timeout, plant_lost_s=0.5)
             node.rx_left_at_stop = drain(bus)
     finally:
-        if scratch is not None:
-            scratch.close()
         ring.close_writer()
         node.state = STATE_STOPPED
         report = {"reason": reason, "sched": sched, "rehearsal": rehearsal, "counters": node.counters()}
         with open(spec["ctrl_report"], "w") as f:
             json.dump(report, f)
         bus.shutdown()
+        close_scratch(scratch, "controller")
     if reason == "plant lost":
         print(
             "controller: no feedback for 0.5 s and the plant process is gone; stopped cleanly",

@@ -11,7 +11,8 @@ Timelines: ``tick`` (sequence, from column ``k``) and ``sim_time`` (duration, fr
 
 Lossless thinning (:func:`rows_to_send`): a row that equals both its neighbours is left out. Rerun
 answers a query at any tick with the latest value at or before it, and draws a line between the
-rows it has, so a run of equal values kept at its two ends reads and draws exactly as before. Most
+rows it has, so a run of equal values kept at its two ends reads exactly as before and draws the
+same at full resolution (zoomed out, a pixel that averages over a step weighs its sides by rows). Most
 counters, states and flags (overruns, drive state, T_L, ω_ref, late, …) then cost a few rows per
 run instead of one per tick: a third of the scalar rows of a run.
 """
@@ -30,7 +31,7 @@ __all__ = ["ColorPicker", "Index", "index_columns", "log_series_style", "rows_to
            "send_texts", "subset"]
 
 _SCALARS = rr.Scalars.descriptor_scalars()
-_offsets: dict[int, pa.Array] = {}  # unit-length list offsets 0..n, by n (batches repeat their size)
+_offsets: list[pa.Array] = [pa.array(np.arange(8193, dtype=np.int32))]  # list offsets 0..n: sliced, grown on demand
 
 _STYLE = {  # entities.Style -> (aggregation policy, interpolation mode)
     "line": (None, None),
@@ -78,11 +79,9 @@ class _Scalars:
 
     def __init__(self, values: np.ndarray) -> None:
         n = len(values)
-        offsets = _offsets.get(n)
-        if offsets is None:
-            if len(_offsets) > 64:
-                _offsets.clear()
-            offsets = _offsets[n] = pa.array(np.arange(n + 1, dtype=np.int32))
+        if len(_offsets[0]) < n + 1:
+            _offsets[0] = pa.array(np.arange(2 * n + 1, dtype=np.int32))
+        offsets = _offsets[0].slice(0, n + 1)  # zero-copy
         self._array = pa.ListArray.from_arrays(offsets, pa.array(values, pa.float64()))
 
     def component_descriptor(self) -> rr.ComponentDescriptor:
@@ -105,14 +104,16 @@ def rows_to_send(values: np.ndarray, prev: float | None) -> np.ndarray | None:
     A row is left out when it equals the row before it and the row after it; ``prev`` is the
     previous batch's last value of the series (None after a gap or at the start: then the first
     row is always sent). The last row of a batch is always sent (its successor is not known yet),
-    so the newest value is in the recording at once. NaN never equals anything: always sent.
+    so the newest value is in the recording at once. Rows are compared bit for bit (float64
+    patterns), so −0.0 stays −0.0 and a run of one NaN is thinned like any other run.
     """
     n = len(values)
     if n == 0:
         return None
+    bits = np.ascontiguousarray(values, dtype=np.float64).view(np.uint64)
     same_prev = np.empty(n, dtype=bool)
-    same_prev[0] = prev is not None and values[0] == prev
-    np.equal(values[1:], values[:-1], out=same_prev[1:])
+    same_prev[0] = prev is not None and bits[0] == np.float64(prev).view(np.uint64)
+    np.equal(bits[1:], bits[:-1], out=same_prev[1:])
     same_next = np.zeros(n, dtype=bool)
     same_next[:-1] = same_prev[1:]
     keep = ~(same_prev & same_next)

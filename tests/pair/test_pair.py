@@ -203,11 +203,12 @@ def test_injected_faults_are_counted_and_never_crash(tmp_path):
 
 
 def test_a_controller_behind_at_the_end_accounts_for_every_frame_the_plant_sent(tmp_path):
-    """The controller hangs 100 ms from 30 ms before the end: the run stops while it is behind.
+    """The controller hangs 400 ms from 30 ms before the end: the run stops while it is behind
+    (the orchestrator sets stop 25-40 ms after the plant's last tick; it kills a child after 1 s).
     Conservation on the bus: every frame the plant sent was received by the controller, left in
     its queue when the run stopped, or refused by the full queue (counted as dropped by the plant)."""
     rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.3", "--viz", "off", "--interface", "unixcan",
-                               "--channel", channel(), "--set", "faults.controller_stall={at_s: 0.27, duration_ms: 100}")  # fmt: skip
+                               "--channel", channel(), "--set", "faults.controller_stall={at_s: 0.27, duration_ms: 400}")  # fmt: skip
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
     cols = ["k", "ctrl_processed", "tx_0x110", "tx_0x120", "tx_0x701"]

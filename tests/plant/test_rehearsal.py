@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import glob
 import json
+import time
 import uuid
 
 import pytest
@@ -45,15 +46,27 @@ def test_controller_rehearsal_answers_every_sample_on_time_and_never_stalls(inte
     sc = load_scenario("paper_dist", {"duration": 1.0, "faults": {"controller_stall": {"at_s": 1e-3, "duration_ms": 200}}})
     before = _leftovers()
     with ControllerRehearsal(sc, interface) as scratch:
+        real_handle, calls = scratch.node.handle, [0]
+
+        def handle_with_a_hiccup(msg, t_ns):  # the process loses the CPU for 30 ms once
+            calls[0] += 1
+            if calls[0] == 40:
+                time.sleep(0.03)
+            real_handle(msg, t_ns)
+
+        scratch.node.handle = handle_with_a_hiccup
         t0 = monotonic_ns()
-        res = scratch.run(t0 + 30_000_000)
+        res = scratch.run(t0 + 60_000_000)
         elapsed = monotonic_ns() - t0
+        del scratch.node.handle  # no reference cycle node -> shim -> node left for the GC
         node = scratch.node
         assert node.samples == res["samples"]  # every feedback pair reached the compute path once
         assert node.missing_current == 0 and node.stale_samples == 0 and node.rx_bad == 0
         assert node.events == []  # no injected stall
-    assert elapsed < 30_000_000 + 50_000_000  # it stops about on time (a 200 ms stall would not)
-    assert 30 <= res["samples"] <= 300  # paced at 100 µs: ~300 in 30 ms, never more
+    # it stops about on time: it skips the periods the hiccup cost instead of answering them all
+    # afterwards (which overran by half the hiccup), and the injected 200 ms stall is not rehearsed
+    assert elapsed < 60_000_000 + 12_000_000
+    assert 30 <= res["samples"] <= 600 - 250  # paced at 100 µs: ~600 in 60 ms less the ~300 skipped
     assert res["answered"] == res["samples"]  # one CurrentCommand back for every sample
     assert _leftovers() == before
 
