@@ -28,6 +28,7 @@ import uuid
 import can
 import numpy as np
 
+from canbus.bus import refresh_peers
 from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK, seq_unwrap
 from canbus.unixcan import channel_folder
 
@@ -95,8 +96,7 @@ def run_case(name: str, interface: str, channel: str, cpu: int, seconds: float, 
     unpack = CURRENT_COMMAND.struct.unpack_from
     ns = time.perf_counter_ns
     try:
-        if hasattr(bus, "refresh_peers"):
-            bus.refresh_peers()
+        refresh_peers(bus)
         # warm-up: until one answer comes back (peer discovery, caches)
         t_end = time.monotonic() + 5.0
         while time.monotonic() < t_end:

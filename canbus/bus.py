@@ -56,6 +56,14 @@ class BusChoice:
 _last_choice: BusChoice | None = None
 
 
+def refresh_peers(bus: can.BusABC) -> None:
+    """Rescan the bus's peers now if it has any to scan (unixcan), so that a later send does not
+    (the first unixcan send after 50 ms rescans the peer folder: ~170-230 µs); no-op otherwise."""
+    refresh = getattr(bus, "refresh_peers", None)
+    if refresh is not None:
+        refresh()
+
+
 def vcan_up(name: str = "vcan0") -> bool:
     """True when the network interface exists and has IFF_UP set."""
     try:

@@ -146,6 +146,13 @@ class FrameSpec:
         """Position of ``signal`` in the struct tuple."""
         return self.signal_names.index(signal)
 
+    def new_message(self) -> Any:
+        """A ``can.Message`` of this frame with a zeroed payload, to fill with ``struct.pack_into``
+        and send again and again (built once per node, never per sample)."""
+        import can
+
+        return can.Message(arbitration_id=self.frame_id, is_extended_id=False, data=bytearray(self.dlc))
+
 
 _INT_CODES = {8: "b", 16: "h", 32: "i", 64: "q"}
 _FLOAT_CODES = {32: "f", 64: "d"}

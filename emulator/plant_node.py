@@ -46,6 +46,8 @@ def injected_total(inj: Any) -> int:
 class PlantNode:
     """One plant on one bus; call :meth:`tick_io` then :meth:`advance` once per tick."""
 
+    columns = PLANT_COLUMNS  # of its telemetry ring (as ControllerNode.columns)
+
     def __init__(
         self,
         sc: Scenario,
@@ -76,13 +78,9 @@ class PlantNode:
         self._cur = frames.CURRENT_FEEDBACK
         self._cmd = frames.CURRENT_COMMAND
         self._pst = frames.PLANT_STATUS
-        self.msg_speed = can.Message(
-            arbitration_id=self._speed.frame_id, is_extended_id=False, data=bytearray(8)
-        )
-        self.msg_cur = can.Message(arbitration_id=self._cur.frame_id, is_extended_id=False, data=bytearray(8))
-        self.msg_status = can.Message(
-            arbitration_id=self._pst.frame_id, is_extended_id=False, data=bytearray(8)
-        )
+        self.msg_speed = self._speed.new_message()
+        self.msg_cur = self._cur.new_message()
+        self.msg_status = self._pst.new_message()
 
         # command handling
         self.cmds: dict[int, int] = {}  # received commands: k answered -> IqRef raw (Q16)
@@ -423,6 +421,7 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry of the plant process: ``python -m emulator.plant_node --spec JSON``."""
+    from canbus.bus import refresh_peers
     from emulator import kernel
     from emulator.node_process import start_node
     from emulator.rehearsal import Rehearsal, close_scratch, scratch_interface
@@ -455,9 +454,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             if scratch is not None:
                 rehearsal = scratch.run(clock["t0_ns"] - REHEARSAL_GUARD_NS, spin_us=sc.realtime.spin_us)
-            refresh = getattr(bus, "refresh_peers", None)
-            if refresh is not None:  # unixcan: scan the peer folder now, not in tick 0's first send
-                refresh()
+            refresh_peers(bus)  # unixcan: scan the peer folder now, not in tick 0's first send
             reason = run_paced(node, clock, sc.n_ticks, sc.realtime.spin_us)
     finally:
         ring.close_writer()

@@ -23,6 +23,7 @@ import os
 import secrets
 import sys
 import time
+from collections.abc import Callable
 from typing import Any, Self
 
 import can
@@ -57,7 +58,10 @@ def close_scratch(scratch: _Scratch | None, who: str) -> None:
 class _Scratch:
     """A private bus with two ends (the rehearsed node's and its scratch peer's) and a ring."""
 
-    def __init__(self, interface: str, columns: list[str]) -> None:
+    def __init__(self, interface: str, make_node: Callable[[can.BusABC], Any]) -> None:
+        """``make_node(bus)`` builds the rehearsed node on its end of the scratch bus (without a
+        ring: the scratch ring, made to the node's ``columns``, is handed to it then)."""
+        from canbus.bus import refresh_peers
         from viz.ring import TelemetryRing
 
         if interface not in ("virtual", "unixcan"):
@@ -69,10 +73,10 @@ class _Scratch:
         try:
             self.bus = can.Bus(interface=interface, channel=tag)  # the rehearsed node's end
             self.peer = can.Bus(interface=interface, channel=tag)  # the scratch peer's end
-            refresh = getattr(self.bus, "refresh_peers", None)
-            if refresh is not None:
-                refresh()  # unixcan: each end sees the other at once
-            self.ring = TelemetryRing.create(tag, columns, RING_ROWS)
+            refresh_peers(self.bus)  # unixcan: each end sees the other at once
+            self.node = make_node(self.bus)
+            self.ring = TelemetryRing.create(tag, list(self.node.columns), RING_ROWS)
+            self.node.ring = self.ring
         except BaseException:
             self.close()  # nothing half-built is left behind (its names carry a random token)
             raise
@@ -101,19 +105,13 @@ class Rehearsal(_Scratch):
 
     def __init__(self, sc: Scenario, interface: str = "virtual") -> None:
         """``interface``: "virtual" or "unixcan", see :func:`scratch_interface`."""
-        from emulator.plant_node import PLANT_COLUMNS, PlantNode
+        from emulator.plant_node import PlantNode
 
-        super().__init__(interface, PLANT_COLUMNS)
+        super().__init__(interface, lambda bus: PlantNode(sc, bus))
         self.sc = sc
         self.controller = self.peer  # the scratch controller's end
-        try:
-            self.node = PlantNode(sc, self.bus, ring=self.ring)
-        except BaseException:
-            self.close()
-            raise
         self.spec = frames.CURRENT_COMMAND
-        self.cmd = can.Message(arbitration_id=self.spec.frame_id, is_extended_id=False,
-                               data=bytearray(self.spec.dlc))  # fmt: skip
+        self.cmd = self.spec.new_message()
 
     def run(self, until_ns: int, *, spin_us: float) -> dict[str, Any]:
         """Step the scratch node at the run's period until ``until_ns`` (CLOCK_MONOTONIC).
@@ -147,24 +145,17 @@ class ControllerRehearsal(_Scratch):
 
     def __init__(self, sc: Scenario, interface: str = "virtual") -> None:
         """``interface``: "virtual" or "unixcan", see :func:`scratch_interface`."""
-        from firmware_model.node import POLL_GUARD_NS, ControllerNode, build_controller, controller_columns
+        from firmware_model.node import POLL_GUARD_NS, ControllerNode
 
-        super().__init__(interface, controller_columns(build_controller(sc)))
+        super().__init__(interface, lambda bus: ControllerNode(sc, bus))
         self.sc = sc
         self.poll_guard_ns = POLL_GUARD_NS  # as the serve loop: wake this long before a sample is due
         self.plant = self.peer  # the scratch plant's end
-        try:
-            self.node = ControllerNode(sc, self.bus, ring=self.ring)
-        except BaseException:
-            self.close()
-            raise
         self.node.stall_at_k = -1  # an injected stall belongs to the run, never to its rehearsal
         self.speed = frames.SPEED_FEEDBACK
         self.current = frames.CURRENT_FEEDBACK
-        self.msg_speed = can.Message(arbitration_id=self.speed.frame_id, is_extended_id=False,
-                                     data=bytearray(self.speed.dlc))  # fmt: skip
-        self.msg_current = can.Message(arbitration_id=self.current.frame_id, is_extended_id=False,
-                                       data=bytearray(self.current.dlc))  # fmt: skip
+        self.msg_speed = self.speed.new_message()
+        self.msg_current = self.current.new_message()
 
     def run(self, until_ns: int) -> dict[str, Any]:
         """Feed the scratch controller one feedback pair per period until ``until_ns`` (CLOCK_MONOTONIC).

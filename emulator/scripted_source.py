@@ -39,7 +39,7 @@ class ScriptedSource:
         self.stop_requested = False
         self._cmd = frames.CURRENT_COMMAND
         self._speed = frames.SPEED_FEEDBACK
-        self.msg = can.Message(arbitration_id=self._cmd.frame_id, is_extended_id=False, data=bytearray(8))
+        self.msg = self._cmd.new_message()
 
     def handle(self, msg: can.Message, t_recv_ns: int) -> None:
         if msg.arbitration_id != self._speed.frame_id or msg.dlc != 8:

@@ -86,10 +86,8 @@ class ControllerNode:
         self._speed = frames.SPEED_FEEDBACK
         self._cur = frames.CURRENT_FEEDBACK
         self._cst = frames.CONTROLLER_STATUS
-        self.msg_cmd = can.Message(arbitration_id=self._cmd.frame_id, is_extended_id=False, data=bytearray(8))
-        self.msg_status = can.Message(
-            arbitration_id=self._cst.frame_id, is_extended_id=False, data=bytearray(8)
-        )
+        self.msg_cmd = self._cmd.new_message()
+        self.msg_status = self._cst.new_message()
         self.i_max_q16 = int(round(sc.drive.i_max * 65536))
         self.eso_flag = FLAG_ESO if sc.controller.eso.enabled else 0
         self.status_every = max(1, round(0.1 / self.Ts))
@@ -333,6 +331,7 @@ def drain(bus: can.BusABC, limit: int = 100_000) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry of the controller process: ``python -m firmware_model.node --spec JSON``."""
+    from canbus.bus import refresh_peers
     from emulator.node_process import start_node
     from emulator.plant_node import REHEARSAL_GUARD_NS, _make_injector
     from emulator.realtime import configure_process
@@ -361,9 +360,7 @@ def main(argv: list[str] | None = None) -> int:
         if node.t0_ns:
             if scratch is not None:  # sample 0 is due at T0: stop a few periods before it
                 rehearsal = scratch.run(node.t0_ns - REHEARSAL_GUARD_NS)
-            refresh = getattr(bus, "refresh_peers", None)
-            if refresh is not None:  # unixcan: scan the peer folder now, not in sample 0's send
-                refresh()
+            refresh_peers(bus)  # unixcan: scan the peer folder now, not in sample 0's send
             timeout = max(10 * sc.control_period, 0.002)
             reason = serve(node, clock, timeout, plant_lost_s=0.5)
             node.rx_left_at_stop = drain(bus)
