@@ -31,8 +31,8 @@ ROWS = [  # (label, path into metrics.json, unit)
 ]  # fmt: skip
 
 
-def run_one(scenario: str, name: str, duration: float | None) -> tuple[dict, dict]:
-    ov = {"controller.name": name}
+def run_one(scenario: str, name: str, duration: float | None, gains: str = "tuned") -> tuple[dict, dict]:
+    ov = {"controller.name": name, "controller.gains": gains}
     if duration:
         ov["duration"] = duration
     sc = load_scenario(scenario, ov)
@@ -109,18 +109,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper_dist")
     ap.add_argument("--duration", type=float, default=None, help="override the scenario length [s]")
+    ap.add_argument("--gains", default="tuned", help="gain set: tuned (default), paper or a gains file")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--no-recording", action="store_true")
     args = ap.parse_args()
-    out = args.out or Path("runs") / f"compare-{Path(args.scenario).stem}"
+    out = args.out or Path("runs") / f"compare-{Path(args.scenario).stem}-{Path(args.gains).stem}"
     out.mkdir(parents=True, exist_ok=True)
     sigs, results = {}, {}
     for name in tqdm(CONTROLLER_NAMES, desc="controllers"):
-        sigs[name], results[name] = run_one(args.scenario, name, args.duration)
+        sigs[name], results[name] = run_one(args.scenario, name, args.duration, args.gains)
     md = table(results)
     (out / "metrics.md").write_text(md + "\n")
     (out / "metrics.json").write_text(json.dumps(results, indent=1, default=float) + "\n")
-    plot(out / "compare.png", sigs, f"{args.scenario}: six sliding-mode speed controllers (lockstep)")
+    plot(out / "compare.png", sigs, f"{args.scenario}, {args.gains} gains: six sliding-mode speed controllers (lockstep)")
     if not args.no_recording:
         from viz.multi import write_comparison
 

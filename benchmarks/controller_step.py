@@ -28,11 +28,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="passes over the samples (default 3)")
     ap.add_argument("--controllers", nargs="+", choices=CONTROLLER_NAMES, default=list(CONTROLLER_NAMES))
     ap.add_argument("--no-eso", action="store_true", help="time the controllers with the ESO disabled")
+    ap.add_argument("--gains", default="tuned", help="gain set: tuned (default), paper or a gains file")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = ap.parse_args(argv)
     if args.steps < 10 or args.repeats < 1:
         ap.error("--steps must be >= 10 and --repeats >= 1")
-    cfg = {"eso": {"enabled": not args.no_eso}}
+    cfg = {"eso": {"enabled": not args.no_eso}, "gains": args.gains}
     rows = {}
     for name in args.controllers:
         seq = input_sequence(name, args.steps, cfg, DEFAULT_MOTOR)

@@ -1,11 +1,11 @@
 """The ``pmsm-hil`` command line.
 
-    pmsm-hil run SCENARIO [--controller NAME] [--duration S] [--interface I --channel C]
-                          [--lockstep] [--viz save|live|off] [--out DIR]
+    pmsm-hil run SCENARIO [--controller NAME] [--gains paper|tuned|FILE] [--duration S]
+                          [--interface I --channel C] [--lockstep] [--viz save|live|off] [--out DIR]
     pmsm-hil replay RUN_DIR       lockstep replay of a real-time run; says whether it is bit-exact
     pmsm-hil view RUN_DIR         open the run's recording.rrd in the Rerun viewer
-    pmsm-hil complexity           measured cost of each controller (ops per step, bytes, µs)
-    pmsm-hil check SCENARIO       validate a scenario file and print it resolved
+    pmsm-hil complexity           measured cost of each controller beside the paper's table
+    pmsm-hil check SCENARIO       validate a scenario file and print it resolved, gains with units
 
 Bad input (scenario, flags, bus) prints one line and exits with status 2.
 """
@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a scenario: plant, controller and viz as separate processes")
     r.add_argument("scenario", help=f"scenario file or shipped name ({', '.join(shipped_scenarios())})")
     r.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
+    _gains_flag(r)
     r.add_argument("--duration", type=float, metavar="S", help="override the run length [s]")
     r.add_argument("--interface", help="python-can interface (default: scenario, python-can config, then "
                    "socketcan/vcan0 if up, else unixcan)")  # fmt: skip
@@ -58,12 +59,30 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
     v.add_argument("run_dir", type=Path)
 
-    c = sub.add_parser("complexity", help="measured cost of each controller per step")
+    c = sub.add_parser("complexity", help="measured cost of each controller per step, beside the paper's table")
     c.add_argument("--steps", type=int, default=20000, help="steps timed per controller (default 20000)")
+    c.add_argument("--gains", default="paper,tuned", metavar="SETS",
+                   help="comma-separated gain sets or files (default paper,tuned)")  # fmt: skip
 
     ck = sub.add_parser("check", help="validate a scenario and print it fully resolved")
     ck.add_argument("scenario")
+    ck.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
+    _gains_flag(ck)
+    ck.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any scenario key")
+    ck.add_argument("--duration", type=float, metavar="S", help=argparse.SUPPRESS)
     return ap
+
+
+def _gains_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gains", metavar="SET|FILE",
+                   help="gain set: tuned (default), paper (the paper's Table tab:ctrl_tuning_values) or a gains file")  # fmt: skip
+
+
+def _yaml_value(text: str):
+    """A --set value as YAML reads it (1e12 is a number, as in YAML 1.2)."""
+    from firmware_model.yaml_io import load_yaml
+
+    return load_yaml(text)
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -74,12 +93,29 @@ def _overrides(args: argparse.Namespace) -> dict:
         if "=" not in item:
             raise ScenarioError(f"--set {item}: expected KEY=VALUE, e.g. --set duration=2")
         key, val = item.split("=", 1)
-        ov[key.strip()] = yaml.safe_load(val)
+        try:
+            ov[key.strip()] = _yaml_value(val)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"--set {item}: the value is not valid YAML ({getattr(exc, 'problem', exc)})") from None
     if args.controller:
         ov["controller.name"] = args.controller
+    if getattr(args, "gains", None):
+        ov = {"controller.gains": _gains_spec(args.gains), **ov}
     if args.duration is not None:
         ov["duration"] = args.duration
     return ov
+
+
+def _gains_spec(value: str) -> str:
+    """A set name as given; a gains file as an absolute path (it is relative to the caller's cwd)."""
+    from firmware_model import BUILTIN_SETS
+
+    if value in BUILTIN_SETS:
+        return value
+    p = Path(value).expanduser()
+    if not p.is_file():
+        raise ScenarioError(f"--gains {value}: not a gain set ({', '.join(BUILTIN_SETS)}) nor a gains file")
+    return str(p.resolve())
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -117,18 +153,32 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_complexity(args: argparse.Namespace) -> int:
-    from firmware_model.complexity import format_table, measure
+    from firmware_model.complexity import format_paper_table, format_table, measure
 
-    results = [measure(name, steps=args.steps) for name in CONTROLLERS]
-    print(format_table(results))
+    if args.steps < 10:
+        raise ScenarioError(f"--steps {args.steps}: must be at least 10")
+    sets = [_gains_spec(g.strip()) for g in args.gains.split(",") if g.strip()]
+    if not sets:
+        raise ScenarioError("--gains: name at least one gain set or file")
+    results: dict[str, list[dict]] = {}
+    for spec in sets:
+        label = Path(spec).name if spec not in ("paper", "tuned") else spec
+        try:
+            results[label] = [measure(n, steps=args.steps, controller_cfg={"gains": spec}) for n in CONTROLLERS]
+        except ValueError as exc:
+            raise ScenarioError(f"--gains {spec}: {exc}") from None
+        print(f"== gain set {label}")
+        print(format_table(results[label]))
+        print()
+    print(format_paper_table(results))
     return 0
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    import yaml
+    from emulator.describe import annotated_scenario
 
-    sc = load_scenario(args.scenario)
-    print(yaml.safe_dump(sc.resolved_dict(), sort_keys=False, allow_unicode=True), end="")
+    sc = load_scenario(args.scenario, _overrides(args))
+    print(annotated_scenario(sc), end="")
     return 0
 
 

@@ -16,10 +16,10 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from firmware_model.params import CONTROLLER_NAMES
+from firmware_model.yaml_io import YamlFileError, read_yaml_file
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 RK4_SUBSTEP_S = 10e-6  # the plant's integration step, fixed by design (DESIGN.md §2)
@@ -117,9 +117,11 @@ class RefStep(_Strict):
 
 
 class ReferenceConfig(_Strict):
-    """Speed reference: piecewise constant, 0 before the first step."""
+    """Speed reference: piecewise constant, 0 before the first step; with ``rate`` each step
+    ramps at that slope instead (the laws' ω̇* feed-forward then sees the slope)."""
 
     steps: list[RefStep] = [RefStep(t=0.0, rpm=700.0)]
+    rate: Annotated[float, Field(gt=0, le=1e7)] | None = None  # ramp slope [rad/s²]; None = steps
 
 
 class SensorConfig(_Strict):
@@ -139,7 +141,10 @@ class EsoConfig(_Strict):
 
 class ControllerConfig(_Strict):
     name: Literal[CONTROLLER_NAMES] = "super_twisting"  # type: ignore[valid-type] - the firmware's list
-    gains: dict[str, float] = {}  # overrides of the controller's default gains (validated by the firmware)
+    # A gain set (tuned, paper), a gains file (relative to the scenario file), or a mapping of the
+    # law's parameters with an optional `base` for the rest (default tuned). The firmware judges
+    # names and values; the resolved scenario holds the complete mapping (firmware_model/gain_sets.py).
+    gains: str | dict[str, Any] = "tuned"
     eso: EsoConfig = EsoConfig()
 
 
@@ -271,6 +276,7 @@ def reachability_problems(sc: Scenario) -> list[str]:
 # ----------------------------------------------------------------------------------------------
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+MAX_SCENARIO_BYTES = 1 << 20
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
@@ -343,8 +349,9 @@ def _one_line(file: str, err: ValidationError) -> str:
     return f"{file}: {where}: {msg}{got_s}{tail}"
 
 
-def parse_scenario(data: Any, file: str = "<scenario>") -> Scenario:
-    """Validate a scenario mapping; raises ScenarioError with one line."""
+def parse_scenario(data: Any, file: str = "<scenario>", base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario mapping; raises ScenarioError with one line. ``base_dir``: where a
+    gains file named by ``controller.gains`` is looked for (the scenario file's folder)."""
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -353,7 +360,7 @@ def parse_scenario(data: Any, file: str = "<scenario>") -> Scenario:
         sc = Scenario.model_validate(data)
     except ValidationError as err:
         raise ScenarioError(_one_line(file, err)) from None
-    _check_gains(sc, file)
+    _resolve_controller(sc, file, base_dir)
     if not sc.allow_unreachable:
         problems = reachability_problems(sc)
         if problems:
@@ -361,49 +368,52 @@ def parse_scenario(data: Any, file: str = "<scenario>") -> Scenario:
     return sc
 
 
-def _check_gains(sc: Scenario, file: str) -> None:
-    """Gain names and values are the firmware's to judge: ask it, report its one line."""
+def _resolve_controller(sc: Scenario, file: str, base_dir: Path | None) -> None:
+    """Resolve ``controller.gains`` to the law's complete parameter mapping (with the ``base`` its
+    unspecified parameters came from), and configure the firmware once, so that whatever it would
+    refuse at start-up is refused here, in one line."""
+    from firmware_model import GainsError, make_controller, resolve_gains
+
+    spec = sc.controller.gains
     try:
-        from firmware_model import validate_gains
-    except ImportError:  # firmware without a validator: accept, the controller checks at configure
-        return
-    try:
-        validate_gains(sc.controller.name, dict(sc.controller.gains))
-    except ValueError as exc:
+        gains, _ = resolve_gains(sc.controller.name, spec, base_dir)
+    except GainsError as exc:
         raise ScenarioError(f"{file}: controller.gains: {exc}") from None
+    base = spec.get("base", "tuned") if isinstance(spec, dict) else spec
+    if base not in ("tuned", "paper"):
+        base = str((Path(base_dir or ".") / Path(base).expanduser()).resolve())
+    sc.controller.gains = {"base": base, **gains}
+    try:
+        make_controller(sc.controller.name, sc.controller.model_dump(mode="json"), sc.motor.model_dump(),
+                        sc.control_period, sc.drive.i_max)  # fmt: skip
+    except ValueError as exc:
+        raise ScenarioError(f"{file}: controller: {exc}") from None
 
 
 def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     """Read and validate a scenario file; ``overrides`` are dotted keys (e.g. {"duration": 2})."""
     p = resolve_scenario_path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{p}: not UTF-8 text (byte {exc.start}): a scenario is a YAML text file") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ScenarioError(f"{p}: {where}not valid YAML: {problem}") from None
+        data = read_yaml_file(p, "scenario", MAX_SCENARIO_BYTES)
+    except YamlFileError as exc:
+        raise ScenarioError(str(exc)) from None
     if data is None:
         data = {}
     if isinstance(data, dict):
         for key, value in (overrides or {}).items():
             _set_dotted(data, key, value)
-    return parse_scenario(data, str(p))
+    return parse_scenario(data, str(p), p.resolve().parent)
 
 
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set a dotted key; setting one gain under a set name or file keeps it as the ``base``."""
     parts = key.split(".")
     cur = data
-    for part in parts[:-1]:
+    for i, part in enumerate(parts[:-1]):
         nxt = cur.get(part)
         if not isinstance(nxt, dict):
-            nxt = {}
+            is_gain_set = parts[: i + 1] == ["controller", "gains"] and isinstance(nxt, str)
+            nxt = {"base": nxt} if is_gain_set else {}
             cur[part] = nxt
         cur = nxt
     cur[parts[-1]] = value

@@ -150,7 +150,10 @@ def _instrument_state(ctrl) -> None:
 
 def _instrument_consts(ctrl) -> None:
     ctrl._k = _wrap(ctrl._k)
+    ctrl._kd = _wrap(ctrl._kd)
     ctrl.imax = _wrap(ctrl.imax)
+    ctrl.nimax = _wrap(ctrl.nimax)
+    ctrl.imax_x = _wrap(ctrl.imax_x)
     if ctrl.eso is not None:
         ctrl.eso._k = _wrap(ctrl.eso._k)
 
@@ -283,11 +286,14 @@ def count_ops(ctrl, seq: list[tuple[int, int, int]]) -> tuple[dict, dict, int]:
 
 
 def struct_bytes(ctrl) -> dict:
-    """Bytes of the controller as C data (int32 = 4 B): state, buffers, scalar params, tables."""
-    state_words = len(ctrl.STATE_FIELDS)
+    """Bytes of the controller as C data (int32 = 4 B, a long accumulator 8 B): state, buffers,
+    scalar params, tables; ``law_state_bytes`` = the law's own states (LAW_STATES) and buffers,
+    what the paper's Table "tab: complexity" calls extra states and memory."""
+    state_words = len(ctrl.STATE_FIELDS) + len(ctrl.STATE_INT64)
+    law_words = len(ctrl.LAW_STATES) + sum(1 for f in ctrl.LAW_STATES if f in ctrl.STATE_INT64)
     buf_words = sum(len(getattr(ctrl, nm)) for nm in ctrl.BUFFER_FIELDS)
     scal, tab = _split_words(ctrl._k)
-    scal += 2  # imax, −imax
+    scal += 2 + len(ctrl._kd)  # imax, −imax, the ė constants
     if ctrl.eso is not None:  # the two long accumulators take two words each
         state_words += len(ctrl.eso.STATE_FIELDS) + len(ctrl.eso.STATE_INT64)
         s2, t2 = _split_words(ctrl.eso._k)
@@ -300,6 +306,8 @@ def struct_bytes(ctrl) -> dict:
         "buffer_bytes": 4 * buf_words,
         "param_bytes": 4 * scal,
         "table_bytes": 4 * tab,
+        "law_state_bytes": 4 * (law_words + buf_words),
+        "law_states": len(ctrl.LAW_STATES),
     }
 
 
@@ -315,7 +323,8 @@ def measure(
 ) -> dict:
     """Measured figures of controller ``name`` (see module docstring); ``steps`` ≥ 10.
 
-    Operations are counted over the first ``count_steps`` samples (default: all, at most 20000).
+    Operations are counted over the first ``count_steps`` samples (default: all, at most 2000:
+    the counts are means of a deterministic code path, instrumented integers are ~100× slower).
     Returns {"name", "steps", "ops": {kind: mean per step}, "ops_max": {kind: max per step},
     "ops_total", "state_bytes", "buffer_bytes", "param_bytes", "table_bytes", "us_median",
     "us_p99", "us_max", "timer_overhead_ns", "sat_count", "max_state_bits"}.
@@ -326,7 +335,7 @@ def measure(
         raise ValueError(f"steps must be an integer >= 10, got {steps!r}")
     m = dict(motor_cfg or DEFAULT_MOTOR)
     seq = input_sequence(name, steps, controller_cfg, m, Ts, i_max)
-    n_count = min(steps, count_steps or 20000)
+    n_count = min(steps, count_steps or 2000)
     ops, peak, max_bits = count_ops(make_controller(name, controller_cfg, m, Ts, i_max), seq[:n_count])
     plain = make_controller(name, controller_cfg, m, Ts, i_max)
     out = {"name": name, "steps": steps, "ops": ops, "ops_max": peak, "ops_total": sum(ops.values())}
@@ -361,6 +370,60 @@ def format_table(results: list[dict]) -> str:
             f"steps per controller: {results[0]['steps']}; timer overhead subtracted: "
             f"{results[0]['timer_overhead_ns']:.0f} ns"
         )
+    return "\n".join(lines)
+
+
+#: The paper's Table "tab: complexity" (extra states, multiplications per step, memory) and Table
+#: "tab:complexity_bar" (relative cost normalised to CSMC), as printed.
+PAPER_COMPLEXITY: dict[str, dict[str, str | float]] = {
+    "conventional": {"states": "0", "mul": "~12", "memory": "Low", "relative": 1.0},
+    "integral": {"states": "1 (integral)", "mul": "~15", "memory": "Low–Med", "relative": 1.2},
+    "terminal": {"states": "0", "mul": "~18", "memory": "Low", "relative": 1.3},
+    "fractional": {"states": "2 (FO buffers)", "mul": ">50", "memory": "High", "relative": 3.0},
+    "adaptive": {"states": "1 (adaptive gain)", "mul": "~25", "memory": "Medium", "relative": 1.6},
+    "super_twisting": {"states": "1 (aux. η)", "mul": "~22", "memory": "Medium", "relative": 1.5},
+}
+ESO_MULTIPLIES = 5  # Ts·d̂, χTs·u, L1·ε, L2·ε, d̂/χ (the paper counts the law without its observer)
+
+
+def memory_class(law_bytes: int) -> str:
+    """The paper's memory classes applied to the law's own RAM: ≤ 8 B Low, ≤ 64 B Medium, else High."""
+    if law_bytes <= 8:
+        return "Low"
+    return "Medium" if law_bytes <= 64 else "High"
+
+
+def format_paper_table(results: dict[str, list[dict]]) -> str:
+    """The paper's complexity tables beside ours as a Markdown table, one row per controller and
+    gain set (``results``: set name → measure() results of the six controllers, the ESO on)."""
+    from firmware_model.laws import PAPER_NAMES
+
+    lines = [
+        "| controller | gains | extra states: paper / ours | multiplications: paper / ours | "
+        "memory: paper / ours (law RAM) | relative cost: paper / ours µs / ours ops |",
+        "|---|---|---|---|---|---|",
+    ]
+    for gains, rows in results.items():
+        base = next((r for r in rows if r["name"] == "conventional"), rows[0])
+        for r in rows:
+            pp = PAPER_COMPLEXITY[r["name"]]
+            mul = r["ops"]["mul"] - ESO_MULTIPLIES
+            buf = f" + {r['buffer_bytes'] // 4}-sample buffer" if r["buffer_bytes"] else ""
+            mem = f"{memory_class(r['law_state_bytes'])} ({r['law_state_bytes']} B)"
+            rel_us = r["us_median"] / base["us_median"] if base["us_median"] else float("nan")
+            rel_ops = r["ops_total"] / base["ops_total"] if base["ops_total"] else float("nan")
+            lines.append(
+                f"| {PAPER_NAMES[r['name']]} | {gains} | {pp['states']} / {r['law_states']}{buf} | "
+                f"{pp['mul']} / {mul:.1f} | {pp['memory']} / {mem} | "
+                f"{pp['relative']:.1f}× / {rel_us:.2f}× / {rel_ops:.2f}× |"
+            )
+    lines += [
+        "",
+        "Paper: Tables tab: complexity and tab:complexity_bar as printed. Ours, measured: multiplications "
+        "per step of the law without the ESO's 5 (the paper counts the law); extra states = the law's own "
+        "state variables; memory = their RAM and buffers (≤ 8 B Low, ≤ 64 B Medium, else High); relative "
+        "cost = µs per step and operations per step over CSMC's, the ESO included.",
+    ]
     return "\n".join(lines)
 
 

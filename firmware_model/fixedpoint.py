@@ -17,12 +17,9 @@ the property tests in tests/firmware check these reference versions against exac
 
 from __future__ import annotations
 
-from operator import mul
-
-from firmware_model.qformats import I32_MAX, I32_MIN, Q_GL, Table
+from firmware_model.qformats import I32_MAX, I32_MIN
 from firmware_model.tables import RSQRT_SEED
 
-_GL_RND = 1 << (Q_GL - 1)
 _THREE_Q29 = 3 << 29
 
 
@@ -128,11 +125,15 @@ def pow_frac(x: int, tab: tuple) -> int:
     return (e[n] * mant + rnd) >> sh
 
 
-def gl_mac(weights: Table, history) -> int:
-    """Σ w_j·e_(k−j) (Q30 weights × Q16 samples, int64 accumulator), rounded back to Q16.
-
-    ``history`` holds the newest sample first (a deque with maxlen = len(weights)).
-    Σ|w_j| < 2 bounds |acc| < 2^62: no accumulator overflow; the Q16 result is < 2^32 in
-    magnitude and must be saturated by the caller.
-    """
-    return (sum(map(mul, weights, history)) + _GL_RND) >> Q_GL
+def mul_norm(x: int, m: int, sh: int) -> int:
+    """Round(x·m / 2^sh) for a wide operand x (|x| < 2^63): x is first normalised to 31
+    significant bits (one CLZ and a shift; the bits dropped are taken off the shift), so that
+    x·m fits int64 for |m| < 2^31. The result may exceed int32: the caller saturates it."""
+    ax = x if x >= 0 else -x
+    n = ax.bit_length() - 31
+    if n > 0:
+        x >>= n
+        sh -= n
+    if sh > 0:
+        return (x * m + (1 << (sh - 1))) >> sh
+    return (x * m) << -sh

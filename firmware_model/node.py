@@ -71,7 +71,7 @@ class ControllerNode:
         from firmware_model.reference import ReferenceGenerator
 
         self.ctrl = build_controller(sc)
-        self.ref = ReferenceGenerator([(s.t, s.w) for s in sc.reference.steps], self.Ts)
+        self.ref = ReferenceGenerator([(s.t, s.w) for s in sc.reference.steps], self.Ts, sc.reference.rate)
         self.ring = ring
         self.injector = injector
         self.replay = replay  # k -> k of the current frame used, for the samples to process
@@ -171,7 +171,7 @@ class ControllerNode:
         self.state = STATE_RUNNING
         self.faults &= ~FAULT_FEEDBACK_TIMEOUT
         wref = self.ref.at(k)
-        iqref = self.ctrl.step(wref, w_raw, iq_q16)
+        iqref = self.ctrl.step(wref, w_raw, iq_q16, self.ref.slope(k))
         flags = self.eso_flag | (FLAG_CLAMPED if iqref >= self.i_max_q16 or iqref <= -self.i_max_q16 else 0)
         sat = self.ctrl.sat_count
         self._cmd.struct.pack_into(self.msg_cmd.data, 0, k & 0xFFFF, iqref, flags, sat if sat < 255 else 255)

@@ -5,10 +5,10 @@
 k_i = round(t_i/Ts) once, at construction. ``at(k)`` returns ω_ref(k) in Q16 rad/s from integer
 comparisons (and, with ``rate``, one multiply).
 
-The reference's derivative is not provided: every controller here treats the step as ω̇_ref = 0
-(terminal SMC's ė uses −Δω/Ts). Pass ``rate`` [rad/s²] for a ramp-limited reference (each step
-ramps at that slope from wherever the previous ramp had got to), which avoids the derivative kick
-altogether and is the usual firmware practice.
+``slope(k)`` is the reference's derivative ω̇* in Q12 rad/s² (the laws' ω̇* terms): 0 for pure
+steps (the Dirac of a step cannot be applied by a sampled controller) and the ramp's slope while
+a ramp-limited reference (``rate`` [rad/s²]: each step ramps at that slope from wherever the
+previous ramp had got to) is still moving. ω̈* is 0 (piecewise-constant slopes).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ class ReferenceGenerator:
     """ω_ref(k) as Q16 rad/s from a list of (t_s, w_rad_s) steps; ``rate`` [rad/s²] optional."""
 
     def __init__(self, steps: list[tuple[float, float]], Ts: float, rate: float | None = None) -> None:
-        self.ticks, self.starts, self.targets, self.rate_q16 = reference_segments(steps, Ts, rate)
+        self.ticks, self.starts, self.targets, self.rate_q16, self.slope_q12 = reference_segments(steps, Ts, rate)
         self._i = -1  # cursor: index of the segment of the last query (-1: before the first)
 
     def _segment(self, k: int) -> int:
@@ -55,3 +55,17 @@ class ReferenceGenerator:
             return tgt if v > tgt else v
         v = v0 - moved
         return tgt if v < tgt else v
+
+    def slope(self, k: int) -> int:
+        """ω̇* at tick k, Q12 rad/s²: ±the ramp's slope while it is still moving, else 0."""
+        s = self.slope_q12
+        if s == 0:
+            return 0
+        i = self._segment(k)
+        if i < 0:
+            return 0
+        tgt = self.targets[i]
+        v = self.at(k)
+        if v == tgt:
+            return 0
+        return s if tgt > v else -s

@@ -1,22 +1,29 @@
-"""The six sliding-mode speed controllers in fixed-point integers (runtime; see QFORMATS.md).
+"""The six sliding-mode speed controllers of the paper in fixed-point integers (runtime; QFORMATS.md).
 
-Every controller computes, at each sample k (inputs ω_ref, ω in Q16 rad/s, measured i_q in Q16 A):
+Every controller computes, at each sample k (inputs ω_ref, ω in Q16 rad/s, measured i_q in Q16 A,
+the reference slope ω̇* in Q12 rad/s²):
 
 1. e = ω_ref − ω (Q16, saturated);
 2. the ESO update with (ω, u), u = measured i_q (default) or the last iq*; iq_ff = −d̂/χ (0 if off);
-3. its law in current units: every gain of the paper is pre-divided by χ = 3pψf/(2J) at configure
-   time, so that each term is a current (Q16 A) and no division by χ happens per sample;
-4. iq* = clamp(law + iq_ff, ±Imax). ``cdir`` remembers the clamp side; the anti-windup rule of
-   every integrator is *conditional integration*: an increment that pushes towards the side on
-   which the previous output was clamped is skipped, and every integrator has a hard bound.
+3. its law (laws.py) in current units: every gain of the paper is pre-divided by χ = 3pψf/(2J) at
+   configure time, so each term is a current (Q16 A) and no division happens per sample;
+4. iq* = clamp(law + iq_ff, ±Imax). ``cdir`` remembers the clamp side for the anti-windup rule
+   (``anti_windup: true``): an integrator increment that pushes towards the side on which the
+   previous output was clamped is skipped, and the integrator is bounded to what ±Imax needs.
 
-Saturation accounting: ``sat_counts[site]`` (a merged copy) counts every arithmetic saturation (int32 or a
-variable's Q range); the designed limits (±Imax clamp, anti-windup bounds, adaptive-gain projection)
-are not arithmetic faults and are counted apart (``clamp_count``) / not at all (bounds).
+Integrators are int64 long accumulators with 24 guard bits (qformats.LONG_*): the paper's gains
+are small (k = 10 rad/s³ of the terminal law is 2.7e-7 A per sample, 0.02 LSB of Q16) and ours
+large, and both must integrate without loss. Saturation accounting: ``sat_counts[site]`` counts
+every arithmetic saturation (int32, or a long accumulator's range); the designed limits (±Imax
+clamp, anti-windup bounds, the adaptive gain's projection on [Ω_r, H]) are counted apart
+(``clamp_count``) or not at all.
 
 Constants arrive in ``self._k`` as (M, R, S) triplets: x·c is written (x*M + R) >> S (IQmath
-_IQNrsmpy with a per-constant shift) — one multiply, one add, one shift. The per-sample code is
-integers only: no float, no division, no math module (a test scans this module's AST).
+_IQNrsmpy with a per-constant shift) — one multiply, one add, one shift. The ``units: rpm``
+reading is folded into the constants (|x_rpm|^a = (60/2π)^a·|x|^a), so no variable is rescaled.
+Configuration flags (readings, anti-windup) are plain booleans fixed at configure time: branches
+on them are what a C port resolves at compile time. The per-sample code is integers only: no float, no
+division, no math module (a test scans this module's AST).
 """
 
 from __future__ import annotations
@@ -25,14 +32,23 @@ from collections import deque
 from operator import mul
 
 from firmware_model.eso import FixedEso
-from firmware_model.fixedpoint import isqrt, pow_frac
-from firmware_model.qformats import I32_MAX, I32_MIN, ONE_W, Q_GL, TELEMETRY_FIELDS, X_TO_I, X_TO_I_RND
+from firmware_model.fixedpoint import isqrt, mul_norm, pow_frac
+from firmware_model.qformats import (
+    I32_MAX,
+    I32_MIN,
+    LONG_GUARD,
+    LONG_MAX,
+    LONG_MIN,
+    LONG_RND,
+    ONE_FRAC,
+    TELEMETRY_FIELDS,
+)
 
-_GL_RND = 1 << (Q_GL - 1)
+_FRAC_RND = ONE_FRAC >> 1
 
 
 class FixedController:
-    """Common part: state, ESO call, output clamp, telemetry, saturation counters."""
+    """Common part: state, ESO, ė, integrators, output clamp, telemetry, saturation counters."""
 
     name = ""
     arithmetic = "fixed"
@@ -51,6 +67,10 @@ class FixedController:
         "clamp_count",
         "last_clamped",
     )
+    #: the subset of STATE_FIELDS that are int64 long accumulators (8 bytes each in C)
+    STATE_INT64: tuple[str, ...] = ()
+    #: the law's own state variables (the paper's Table "tab: complexity" column "Extra States")
+    LAW_STATES: tuple[str, ...] = ()
     #: int32 ring buffers (name → length given by the instance)
     BUFFER_FIELDS: tuple[str, ...] = ()
 
@@ -61,16 +81,24 @@ class FixedController:
         eso_measured: bool,
         imax: int,
         telemetry_scale: tuple[float, ...],
+        flags: dict | None = None,
+        edot_consts: tuple = (),
         init: dict | None = None,
         extra: dict | None = None,
     ) -> None:
         self._k = consts
+        self._kd = edot_consts  # ė: 1/Ts as (M, R, S) from Q16 rad/s to Q12 rad/s², LPF coefficient Q30
         self.eso = eso
         self.eso_enabled = eso is not None
         self.eso_measured = eso_measured
         self.imax = imax
         self.nimax = -imax
+        self.imax_x = imax << LONG_GUARD
         self.TELEMETRY_SCALE = telemetry_scale
+        flags = flags or {}
+        self.aw = bool(flags.get("anti_windup", False))
+        self.edot_eso = bool(flags.get("edot_eso", False))
+        self.flags = dict(flags)
         self._init = dict(init or {})
         for key, val in (extra or {}).items():
             setattr(self, key, val)
@@ -91,6 +119,9 @@ class FixedController:
         self.cdir = 0
         self.clamp_count = 0
         self.last_clamped = 0
+        self.ed_prev = 0
+        self.edot = 0
+        self.ed_started = 0
         self._reset_law()
         for key, val in self._init.items():
             setattr(self, key, val)
@@ -127,31 +158,67 @@ class FixedController:
         z1, z2 = (eso.z1, eso.z2) if eso is not None else (0, 0)
         return (self.e, self.s, z1, z2, self.integ, self.u1, self.gain, self.iq_ff, self.iq_unsat)
 
-    # -- the per-sample path ------------------------------------------------------------------
+    # -- pieces of the per-sample path shared by the laws -------------------------------------
+    def _s32(self, x: int, site: str) -> int:
+        """Saturate to int32, counting the site."""
+        if x > I32_MAX:
+            self._sat(site)
+            return I32_MAX
+        if x < I32_MIN:
+            self._sat(site)
+            return I32_MIN
+        return x
+
     def _front(self, wref: int, w: int, iq: int) -> tuple[int, int]:
         """e = ω_ref − ω (saturated) and the ESO feed-forward iq_ff (0 when the ESO is off)."""
-        e = wref - w
-        if e > I32_MAX:
-            e = I32_MAX
-            self._sat("e")
-        elif e < I32_MIN:
-            e = I32_MIN
-            self._sat("e")
+        e = self._s32(wref - w, "e")
         self.e = e
         eso = self.eso
         if eso is None:
             return e, 0
         return e, eso.update(w, iq if self.eso_measured else self.iq_last)
 
+    def _edot(self, w: int, dwref: int) -> int:
+        """ė = ω̇* − Δω/Ts [Q12 rad/s²] of the measured speed (Q16), or of the ESO's ω̂ at its
+        accumulator's Q32 precision (a normalised multiply), low-passed."""
+        ITM, ITR, ITS, GD, IXM, IXS = self._kd
+        src = self.eso.z1x if self.edot_eso else w
+        if not self.ed_started:
+            self.ed_prev = src
+            self.ed_started = 1
+        dw = src - self.ed_prev
+        self.ed_prev = src
+        dd = mul_norm(dw, IXM, IXS) if self.edot_eso else (dw * ITM + ITR) >> ITS
+        raw = self._s32(dwref - dd, "edot")
+        ed = self.edot
+        ed = ed + (((raw - ed) * GD + 536870912) >> 30)  # GD = 2^30 (τ_d = 0): ed = raw exactly
+        self.edot = ed
+        return ed
+
+    def _integrate(self, acc: int, inc: int, bound: int, site: str) -> int:
+        """acc + inc for a long accumulator. With anti-windup: not towards the last clamp side,
+        and within ±bound (a designed limit); without: within the accumulator's range (counted)."""
+        if self.aw:
+            if (inc > 0 and self.cdir > 0) or (inc < 0 and self.cdir < 0):
+                return acc
+            acc = acc + inc
+            if acc > bound:
+                return bound
+            if acc < -bound:
+                return -bound
+            return acc
+        acc = acc + inc
+        if acc > LONG_MAX:
+            self._sat(site)
+            return LONG_MAX
+        if acc < LONG_MIN:
+            self._sat(site)
+            return LONG_MIN
+        return acc
+
     def _finish(self, u: int, ff: int) -> int:
         """iq* = clamp(u + iq_ff, ±Imax); updates cdir, counters and the telemetry copies."""
-        u = u + ff
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("iq")
-        elif u < I32_MIN:
-            u = I32_MIN
-            self._sat("iq")
+        u = self._s32(u + ff, "iq")
         self.iq_ff = ff
         self.iq_unsat = u
         imax = self.imax
@@ -171,360 +238,339 @@ class FixedController:
         self.iq_last = u
         return u
 
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:  # pragma: no cover - abstract
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:  # pragma: no cover
         raise NotImplementedError
 
 
-class FixedConventional(FixedController):
-    """s = e; iq* = (ε|e|^a sgn s + k|s|^(b·sgn(|s|−1)) s)/χ − d̂/χ.
+def _reach_terms(ctl: FixedController, ae: int, a_s: int, sgn_s: int, k: tuple, a_sx: int = -1) -> int:
+    """ε|e|^a sgn(s) + k|s|^(b·sgn(|s|−1)) s of CSMC and ISMC, divided by χ [Q16 A], in the
+    reading's units (folded into the constants); ae = |e|, a_s = |s| (Q16 rad/s), sgn_s = sgn(s);
+    a_sx = |s| in Q40 where s comes from a long accumulator (the boundary layer's |s|/φ is then
+    formed at that precision: a thin layer would amplify the Q16 rounding of s).
 
-    For |s| ≥ 1 rad/s the second term is k|s|^b·s (super-linear far from the surface), below it
-    k|s|^(1−b) sgn s (finite-time near it); both branches meet at |s| = 1 (value k).
-    Constants: ε/χ (Q16 (rad/s)^a → Q16 A), k/χ (Q16 → Q16 A); tables |x|^a, |x|^b, |x|^(1−b).
+    k = (ε·U^(a−1)/χ as M, R, S; k·U^b/χ for the Q32 |s|^(1+b) as M, S; k·U^(−b)/χ as M, R, S;
+    1/U, the |s| = 1 branch point, in Q16; tables |x|^a, |x|^b, |x|^(1−b); φ/U (0 = sgn) in Q16
+    and U/φ into a Q30 fraction as M, R, S, for |s| in Q16, or in Q40 when a_sx is given).
+    """
+    (EM, ER, ES, KHM, KHS, KLM, KLR, KLS, ONE_U, TA, TB, TB1, PHI, IPM, IPR, IPS) = k
+    if sgn_s == 0:
+        return 0
+    t1 = 0
+    if ae:
+        t1 = (pow_frac(ae, TA) * EM + ER) >> ES  # ε|e|^a/χ
+        if t1 > I32_MAX:
+            t1 = I32_MAX
+            ctl._sat("eps_term")
+        if a_s < PHI:  # boundary layer: × |s|/φ (a Q30 fraction)
+            frac = (a_s * IPM + IPR) >> IPS if a_sx < 0 else mul_norm(a_sx, IPM, IPS)
+            t1 = (t1 * frac + _FRAC_RND) >> 30
+    if a_s >= ONE_U:
+        t2 = mul_norm(pow_frac(a_s, TB) * a_s, KHM, KHS)  # k|s|^(1+b)/χ from the Q32 |s|^(1+b)
+    else:
+        t2 = (pow_frac(a_s, TB1) * KLM + KLR) >> KLS  # k|s|^(1−b)/χ
+    if t2 > I32_MAX:
+        t2 = I32_MAX
+        ctl._sat("k_term")
+    u = t1 + t2
+    if u > I32_MAX:
+        u = I32_MAX
+        ctl._sat("reach")
+    return u if sgn_s > 0 else -u
+
+
+class FixedConventional(FixedController):
+    """CSMC: s = e; iq* = [ω̇* + ε|e|^a sgn(s) + k|s|^(b·sgn(|s|−1)) s]/χ − d̂/χ.
+
+    For |s| ≥ 1 the k-term is k|s|^(1+b) sgn s, below it k|s|^(1−b) sgn s; both meet at |s| = 1.
+    Constants: 1/χ (Q12 rad/s² → Q16 A) for ω̇*, the reaching terms (_reach_terms).
     """
 
     name = "conventional"
 
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:
-        (EM, ER, ES, KM, KR, KS, TA, TB, TB1) = self._k
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
+        (DM, DR, DS, *reach) = self._k
         e, ff = self._front(wref_q16, w_q16, iq_q16)
         self.s = e
-        if e > 0:
-            ae = e
-        elif e < 0:
-            ae = -e
-            if ae > I32_MAX:
-                ae = I32_MAX
-                self._sat("abs_e")
-        else:
-            return self._finish(0, ff)
-        t1 = (pow_frac(ae, TA) * EM + ER) >> ES
-        if t1 > I32_MAX:
-            t1 = I32_MAX
-            self._sat("eps_term")
-        if ae >= ONE_W:
-            q = (pow_frac(ae, TB) * ae + 32768) >> 16  # |s|^(1+b) Q16
-            if q > I32_MAX:
-                q = I32_MAX
-                self._sat("pow_1pb")
-        else:
-            q = pow_frac(ae, TB1)  # |s|^(1−b) Q16
-        t2 = (q * KM + KR) >> KS
-        if t2 > I32_MAX:
-            t2 = I32_MAX
-            self._sat("k_term")
-        u = t1 + t2
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("law")
-        return self._finish(u if e > 0 else -u, ff)
-
-
-class FixedIntegral(FixedController):
-    """s = e + λ∫e; iq* = (λe + k s + ε sat(s/φ))/χ − d̂/χ.
-
-    integ = λ∫e [Q24 rad/s], incremented by λ·Ts·e only inside |e| ≤ e_int (integral separation:
-    the reaching phase of a step does not charge the integrator, which would otherwise force an
-    overshoot of about λ∫e) and not towards a clamped side; bounded to ±xi_max.
-    """
-
-    name = "integral"
-
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:
-        (
-            LTM,
-            LTR,
-            LTS,
-            EINT,
-            NEINT,
-            XMAX,
-            NXMAX,
-            LM,
-            LR,
-            LS,
-            KM,
-            KR,
-            KS,
-            PHI,
-            NPHI,
-            PM,
-            PR,
-            PS,
-            EPS,
-            NEPS,
-        ) = self._k
-        e, ff = self._front(wref_q16, w_q16, iq_q16)
-        xi = self.integ
-        if (e > 0 and self.cdir <= 0 and e <= EINT) or (e < 0 and self.cdir >= 0 and e >= NEINT):
-            xi = xi + ((e * LTM + LTR) >> LTS)
-            if xi > XMAX:
-                xi = XMAX
-            elif xi < NXMAX:
-                xi = NXMAX
-            self.integ = xi
-        s = e + ((xi + X_TO_I_RND) >> X_TO_I)
-        if s > I32_MAX:
-            s = I32_MAX
-            self._sat("s")
-        elif s < I32_MIN:
-            s = I32_MIN
-            self._sat("s")
-        self.s = s
-        if NPHI < s < PHI:  # noqa: SIM108 - C-like branch: ε/χ·s/φ inside the layer, ±ε/χ outside
-            sw = (s * PM + PR) >> PS
-        else:
-            sw = EPS if s > 0 else NEPS
-        u = ((e * LM + LR) >> LS) + ((s * KM + KR) >> KS) + sw
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("law")
-        elif u < I32_MIN:
-            u = I32_MIN
-            self._sat("law")
+        ae = e if e >= 0 else self._s32(-e, "abs_e")
+        u = _reach_terms(self, ae, ae, (e > 0) - (e < 0), reach)
+        u = self._s32(u + ((dwref_q12 * DM + DR) >> DS), "law")
         return self._finish(u, ff)
 
 
-class FixedTerminal(FixedController):
-    """s = ė + c|e|^α sat(e/Δe); iq* = c|e|^α sat(e/Δe)/χ + v − d̂/χ,  v̇ = (k/χ) sgn s.
+class FixedIntegral(FixedController):
+    """ISMC: s = e + λ∫e; iq* = [ω̇* + ε|e|^a sgn(s) + k|s|^(b·sgn(|s|−1)) s + λe]/χ − d̂/χ.
 
-    With v = k∫sgn s this is the integral (chattering-free) form of ṡ = −k sgn s: substituting
-    the law into ė = −χ·iq − d gives s = −v − (d − d̂), so v integrates the model mismatch and
-    s → 0 in finite time, after which ė = −c|e|^α sat(e/Δe) (terminal attractor; the boundary
-    layer Δe makes it |e|^(1+α)/Δe near 0, i.e. no infinite gain at e = 0).
-    ė = −Δω/Ts from the measured speed (the reference's derivative is ignored: steps), filtered
-    by a first-order low-pass of time constant tau_d (coefficient Ts/(tau_d+Ts), Q15).
-    States: w_prev Q16, edot Q12 rad/s², s Q12 rad/s², u1 = v Q24 A.
+    integ_x = λ∫e, a long accumulator in Q40 rad/s (its Q16 view ``integ``), incremented by λ·Ts·e
+    (backward rectangle); with ``e_int`` > 0 only while |e| ≤ e_int (integral separation).
+    """
+
+    name = "integral"
+    STATE_FIELDS = (*FixedController.STATE_FIELDS, "integ_x")
+    STATE_INT64 = ("integ_x",)
+    LAW_STATES = ("integ_x",)
+
+    def _reset_law(self) -> None:
+        self.integ_x = 0
+
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
+        (DM, DR, DS, LTM, LTR, LTS, EINT, XMAX, LM, LR, LS, *reach) = self._k
+        e, ff = self._front(wref_q16, w_q16, iq_q16)
+        if not EINT or -EINT <= e <= EINT:
+            self.integ_x = self._integrate(self.integ_x, (e * LTM + LTR) >> LTS, XMAX, "integ")
+        xi = (self.integ_x + LONG_RND) >> LONG_GUARD
+        self.integ = xi
+        s = self._s32(e + xi, "s")
+        self.s = s
+        ae = e if e >= 0 else self._s32(-e, "abs_e")
+        a_s = s if s >= 0 else self._s32(-s, "abs_s")
+        sx = (e << LONG_GUARD) + self.integ_x  # s at the accumulator's precision, Q40
+        u = _reach_terms(self, ae, a_s, (s > 0) - (s < 0), reach, sx if sx >= 0 else -sx)
+        u = u + ((e * LM + LR) >> LS) + ((dwref_q12 * DM + DR) >> DS)
+        return self._finish(self._s32(u, "law"), ff)
+
+
+class FixedTerminal(FixedController):
+    """TSMC: s = ė + c|e|^α sat(e); iq* = [c|e|^α sat(e) + k∫sgn(s)dt]/χ − d̂/χ.
+
+    With v = k∫sgn s/χ the law is the integral form of ṡ = −k sgn s: substituting it into
+    ė = −χ·iq − d gives s = −χv − (d − d̂), so v integrates the model mismatch and s → 0 in finite
+    time, after which ė = −c|e|^α sat(e) (terminal attractor). ``sat: continuous`` is sat(e/Δe),
+    i.e. |e|^α·|e|/Δe inside ±Δe; ``sat: printed`` is |e|^α·e there (both ×IDM: U/Δe or U).
+    States: ė (ed_prev, edot) Q12, s Q12 rad/s², u1_x = v in Q40 A (its view u1 Q16).
     """
 
     name = "terminal"
-    STATE_FIELDS = (*FixedController.STATE_FIELDS, "w_prev", "edot", "started")
+    STATE_FIELDS = (*FixedController.STATE_FIELDS, "ed_prev", "edot", "ed_started", "u1_x")
+    STATE_INT64 = ("ed_prev", "u1_x")
+    LAW_STATES = ("ed_prev", "edot", "u1_x")
 
     def _reset_law(self) -> None:
-        self.w_prev = 0
-        self.edot = 0
-        self.started = 0
+        self.u1_x = 0
 
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:
-        (ITM, ITR, ITS, GD, TA, DE, IDM, IDR, IDS, CM, CR, CS, CCM, CCR, CCS, KTS, VMAX, NVMAX) = self._k
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
+        (TA, DE, IDM, IDR, IDS, CSM, CSR, CSS, CIM, CIR, CIS, KTS) = self._k
         e, ff = self._front(wref_q16, w_q16, iq_q16)
-        if not self.started:
-            self.w_prev = w_q16
-            self.started = 1
-        dw = w_q16 - self.w_prev
-        self.w_prev = w_q16
-        raw = -((dw * ITM + ITR) >> ITS)  # ė = −Δω/Ts, Q12
-        if raw > I32_MAX:
-            raw = I32_MAX
-            self._sat("edot")
-        elif raw < I32_MIN:
-            raw = I32_MIN
-            self._sat("edot")
-        ed = self.edot
-        ed = ed + (((raw - ed) * GD + 16384) >> 15)
-        self.edot = ed
-        if e > 0:
-            ae = e
-        elif e < 0:
-            ae = -e
-            if ae > I32_MAX:
-                ae = I32_MAX
-                self._sat("abs_e")
-        else:
-            ae = 0
+        ed = self._edot(w_q16, dwref_q12)
+        ae = e if e >= 0 else self._s32(-e, "abs_e")
+        ph = 0
         if ae:
             ph = pow_frac(ae, TA)  # |e|^α, Q16
-            if ae < DE:  # inside the boundary layer: |e|^α·|e|/Δe
+            if ae < DE or (ae == DE and self.flags["printed"]):  # inside the layer: × |e|·IDM
                 ph = (((ph * ae + 32768) >> 16) * IDM + IDR) >> IDS
             if e < 0:
                 ph = -ph
-        else:
-            ph = 0
-        s = ed + ((ph * CM + CR) >> CS)
-        if s > I32_MAX:
-            s = I32_MAX
-            self._sat("s")
-        elif s < I32_MIN:
-            s = I32_MIN
-            self._sat("s")
+        s = self._s32(ed + ((ph * CSM + CSR) >> CSS), "s")
         self.s = s
-        v = self.u1
-        if s > 0:
-            if self.cdir <= 0:
-                v = v + KTS
-                if v > VMAX:
-                    v = VMAX
-        elif s < 0 and self.cdir >= 0:
-            v = v - KTS
-            if v < NVMAX:
-                v = NVMAX
+        if s:
+            self.u1_x = self._integrate(self.u1_x, KTS if s > 0 else -KTS, self.imax_x, "v")
+        v = (self.u1_x + LONG_RND) >> LONG_GUARD
         self.u1 = v
-        u = ((ph * CCM + CCR) >> CCS) + ((v + X_TO_I_RND) >> X_TO_I)
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("law")
-        elif u < I32_MIN:
-            u = I32_MIN
-            self._sat("law")
+        u = self._s32(((ph * CIM + CIR) >> CIS) + v, "law")
         return self._finish(u, ff)
 
 
 class FixedFractional(FixedController):
-    """s = e + λ·I^α e; iq* = (λ D^(1−α) e + k s + ε sat(s/φ))/χ − d̂/χ.
+    """FOSMC: s = k_p e + k_i D^(−α) e + k_d D^β e, ṡ = −w s − k_s sgn(s).
 
-    D^β e (β = 1−α) is the Grünwald–Letnikov sum h^(−β)·Σ_(j<N) w_j e_(k−j) on an N-sample
-    memory (window L = N·Ts); the fractional integral is I^α e = ∫ D^β e, built as an ordinary
-    integrator of the GL output (integ += λ·h^α·g, since Ts·h^(−β) = h^α) — so it cannot drift at
-    e ≡ 0 (g = 0 exactly) and it keeps integral action for a constant error. Short-memory error
-    of D^β: ≤ sup|e|·h^(−β)·Π_(j<N)(1−β/j) ≈ sup|e|·L^(−β)/Γ(1−β) (tables.gl_truncation).
-    States: hist (N × Q16 e, newest first), integ = λI^α e Q24 rad/s, g (GL sum) Q16.
+    With S = k_i D^(−α) e + k_d D^β e (Grünwald–Letnikov over the last N samples) and the
+    derivatives D^(1−α) = d/dt D^(−α), D^(1+β) = d/dt D^β taken as one backward difference,
+    k_i D^(1−α) e + k_d D^(1+β) e = ΔS/h and the paper's i_q* reads
+      printed: [ω̇* + (w + a)·k_p·e + w·S + ΔS/h]/χ + k_s∫sgn(s)dt/χ − d̂/χ
+      derived: [ω̇* + w·e + (w·S + ΔS/h + k_s sgn(s))/k_p]/χ − d̂/χ
+    so S is one MAC of N combined weights, in a block format chosen at configure time so that the
+    int64 accumulator cannot overflow (|S_x| < 2^62 for history samples within ±1024 rad/s, the
+    range the history is saturated to). S_x keeps the MAC's
+    full precision: ΔS/h (the D^(1+β) term amplifies S by 1/h) is taken from it by a normalised
+    multiply; s uses its Q16 view. States: hist (N × Q16 e, newest first), S_prev (int64),
+    u1_x Q40 A.
     """
 
     name = "fractional"
-    STATE_FIELDS = (*FixedController.STATE_FIELDS, "g")
+    STATE_FIELDS = (*FixedController.STATE_FIELDS, "S_prev", "u1_x")
+    STATE_INT64 = ("S_prev", "u1_x")
+    LAW_STATES = ("S_prev", "u1_x")
     BUFFER_FIELDS = ("hist",)
 
     def _reset_law(self) -> None:
-        self.g = 0
+        self.S_prev = 0
+        self.u1_x = 0
         self.hist = deque([0] * len(self.weights), maxlen=len(self.weights))
 
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:
-        (W, LAM, LAR, LAS, XMAX, NXMAX, LBM, LBR, LBS, KM, KR, KS, PHI, NPHI, PM, PR, PS, EPS, NEPS) = self._k
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
+        (D, EH, SR, SH, KPM, KPR, KPS, EM, ER, ES, WSM, WSS, DSM, DSS, SWM, SWR, SWS,
+         PHI, IPM, IPR, IPS, DM, DR, DS) = self._k  # fmt: skip
         e, ff = self._front(wref_q16, w_q16, iq_q16)
         hist = self.hist
-        hist.appendleft(e)
-        # the MAC loop of the C port (for j < N: acc += w[j]*hist[j]), int64 accumulator
-        g = (sum(map(mul, W, hist)) + _GL_RND) >> Q_GL
-        if g > I32_MAX:
-            g = I32_MAX
-            self._sat("gl")
-        elif g < I32_MIN:
-            g = I32_MIN
-            self._sat("gl")
-        self.g = g
-        xi = self.integ
-        if (g > 0 and self.cdir <= 0) or (g < 0 and self.cdir >= 0):
-            xi = xi + ((g * LAM + LAR) >> LAS)
-            if xi > XMAX:
-                xi = XMAX
-            elif xi < NXMAX:
-                xi = NXMAX
-            self.integ = xi
-        s = e + ((xi + X_TO_I_RND) >> X_TO_I)
-        if s > I32_MAX:
-            s = I32_MAX
-            self._sat("s")
-        elif s < I32_MIN:
-            s = I32_MIN
-            self._sat("s")
-        self.s = s
-        if NPHI < s < PHI:  # noqa: SIM108 - C-like branch: ε/χ·s/φ inside the layer, ±ε/χ outside
-            sw = (s * PM + PR) >> PS
+        if e > EH:  # the history's range: ±1024 rad/s (the weights' Q is chosen for it)
+            hist.appendleft(EH)
+            self._sat("gl_input")
+        elif e < -EH:
+            hist.appendleft(-EH)
+            self._sat("gl_input")
         else:
-            sw = EPS if s > 0 else NEPS
-        u = ((g * LBM + LBR) >> LBS) + ((s * KM + KR) >> KS) + sw
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("law")
-        elif u < I32_MIN:
-            u = I32_MIN
-            self._sat("law")
-        return self._finish(u, ff)
+            hist.appendleft(e)
+        # the MAC loop of the C port (for j < N: acc += d[j]*hist[j]), int64 accumulator
+        Sx = sum(map(mul, D, hist))
+        dS = mul_norm(Sx - self.S_prev, DSM, DSS)  # ΔS/(h·χ) [Q16 A]
+        self.S_prev = Sx
+        S = self._s32((Sx + SR) >> SH, "gl")  # Q16 rad/s
+        self.integ = S
+        s = self._s32(((e * KPM + KPR) >> KPS) + S, "s")
+        self.s = s
+        if s > 0:
+            sw = ONE_FRAC if s >= PHI else (s * IPM + IPR) >> IPS
+        elif s < 0:
+            sw = -ONE_FRAC if s <= -PHI else (s * IPM + IPR) >> IPS
+        else:
+            sw = 0
+        # w·s as w·k_p·e + w·S from their exact parts (s itself is rounded to Q16)
+        u = ((e * EM + ER) >> ES) + self._s32(mul_norm(Sx, WSM, WSS), "ws_term")
+        u = u + self._s32(dS, "ds_term") + ((dwref_q12 * DM + DR) >> DS)
+        if self.flags["derived"]:
+            u = u + ((sw * SWM + SWR) >> SWS)
+        else:
+            if sw:
+                self.u1_x = self._integrate(self.u1_x, (sw * SWM + SWR) >> SWS, self.imax_x, "v")
+            v = (self.u1_x + LONG_RND) >> LONG_GUARD
+            self.u1 = v
+            u = u + v
+        return self._finish(self._s32(u, "law"), ff)
 
 
 class FixedAdaptive(FixedController):
-    """s = e; iq* = (k s + K̂ sat(s/φ))/χ − d̂/χ, dK̂/dt = γ(|s| − δ), K̂ projected on [Ω_r, H].
+    """ASMC: s = ė + c e; ṡ = −Ω sgn(σ); iq* = [ω̇* + c e + ∫Ω sgn(σ)dt]/χ − d̂/χ.
 
-    The switching gain grows while |s| > δ and relaxes towards Ω_r inside the band, so it cannot
-    drift upwards on noise at e ≈ 0. Stored as gain = K̂/χ in Q24 A (telemetry scale χ·2^−24
-    gives rad/s²). Adaptation is frozen while the output is clamped towards the sign of s.
+    Ω [Q8 rad/s³] from shape = η1|s| − η2|ṡ| + η3 (ṡ = Δs/Ts): ``gain_law: static`` Ω = shape,
+    ``rate`` dΩ/dt = shape (gain_x, Q32 long accumulator); either way projected on [Ω_r, H].
+    σ = s + sgn(ṡ)/(2Ω_r) (``switching: printed``) or s. v = ∫Ω sgn(σ)dt/χ in Q40 A.
     """
 
     name = "adaptive"
+    STATE_FIELDS = (*FixedController.STATE_FIELDS, "ed_prev", "edot", "ed_started", "s_prev", "s_started",
+                    "gain_x", "u1_x")  # fmt: skip
+    STATE_INT64 = ("ed_prev", "gain_x", "u1_x")
+    LAW_STATES = ("ed_prev", "edot", "s_prev", "gain_x", "u1_x")
 
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:
-        (DELTA, GM, GR, GS, KLO, KHI, PHI, IPM, IPR, IPS, KM, KR, KS) = self._k
+    def _reset_law(self) -> None:
+        self.s_prev = 0
+        self.s_started = 0
+        self.gain_x = 0
+        self.u1_x = 0
+
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
+        (CSM, CSR, CSS, CIM, CIR, CIS, E1M, E1R, E1S, E2M, E2R, E2S, ETA3, OMR, OMH, TSM, TSR, TSS,
+         SIG, PHI, IPM, IPR, IPS, OTM, OTR, OTS, DM, DR, DS) = self._k  # fmt: skip
         e, ff = self._front(wref_q16, w_q16, iq_q16)
-        s = e
+        ed = self._edot(w_q16, dwref_q12)
+        s = self._s32(ed + ((e * CSM + CSR) >> CSS), "s")
         self.s = s
-        if s > 0:
-            a_s = s
-        elif s < 0:
-            a_s = -s
-            if a_s > I32_MAX:
-                a_s = I32_MAX
-                self._sat("abs_s")
+        if not self.s_started:
+            self.s_prev = s
+            self.s_started = 1
+        ds = self._s32(s - self.s_prev, "ds")  # Ts·ṡ, Q12
+        self.s_prev = s
+        a_s = s if s >= 0 else -s
+        a_ds = ds if ds >= 0 else -ds
+        shape = ((a_s * E1M + E1R) >> E1S) - ((a_ds * E2M + E2R) >> E2S) + ETA3  # Q8 rad/s³
+        if self.flags["rate"]:
+            gx = self.gain_x + ((shape * TSM + TSR) >> TSS)  # Q32
+            lo, hi = OMR << LONG_GUARD, OMH << LONG_GUARD
+            gx = lo if gx < lo else hi if gx > hi else gx
+            self.gain_x = gx
+            om = (gx + LONG_RND) >> LONG_GUARD
         else:
-            a_s = 0
-        kh = self.gain
-        if not ((s > 0 and self.cdir > 0) or (s < 0 and self.cdir < 0)):
-            kh = kh + (((a_s - DELTA) * GM + GR) >> GS)
-            if kh > KHI:
-                kh = KHI
-            elif kh < KLO:
-                kh = KLO
-            self.gain = kh
-        if a_s < PHI:  # K̂/χ · s/φ
-            sw = (kh * ((s * IPM + IPR) >> IPS) + 8388608) >> 24
+            om = OMR if shape < OMR else OMH if shape > OMH else shape
+        self.gain = om
+        sig = s
+        if self.flags["printed"]:  # σ = s + sgn(ṡ)/(2Ω_r)
+            sig = self._s32(s + (SIG if ds > 0 else -SIG if ds < 0 else 0), "sigma")
+        if sig > 0:
+            sw = ONE_FRAC if sig >= PHI else (sig * IPM + IPR) >> IPS
+        elif sig < 0:
+            sw = -ONE_FRAC if sig <= -PHI else (sig * IPM + IPR) >> IPS
         else:
-            sw = (kh + X_TO_I_RND) >> X_TO_I
-            if s < 0:
-                sw = -sw
-        u = ((s * KM + KR) >> KS) + sw
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("law")
-        elif u < I32_MIN:
-            u = I32_MIN
-            self._sat("law")
-        return self._finish(u, ff)
+            sw = 0
+        if sw:
+            inc = (((om * sw + _FRAC_RND) >> 30) * OTM + OTR) >> OTS  # Ω·Ts/χ·sat(σ/φ), Q40 A
+            self.u1_x = self._integrate(self.u1_x, inc, self.imax_x, "v")
+        v = (self.u1_x + LONG_RND) >> LONG_GUARD
+        self.u1 = v
+        u = ((e * CIM + CIR) >> CIS) + v + ((dwref_q12 * DM + DR) >> DS)
+        return self._finish(self._s32(u, "law"), ff)
 
 
 class FixedSuperTwisting(FixedController):
-    """s = e; iq* = (k1/χ)|s|^½ sgn s + u1 − d̂/χ,  u̇1 = (k2/χ) sgn s.
+    """STSMC: s = ė + c e; di_q*/dt = u_eq + k1|s|^½ sgn(s) + u1, du1/dt = k2 sgn(s).
 
-    The paper's u = −k1|s|^½ sgn s + u1, u̇1 = −k2 sgn s acts on ṡ = −χ·iq − d, so iq = −u/χ:
-    here u1 is kept in current units with the sign of iq (u1_here = −u1_paper/χ), Q24 A.
-    |s|^½ is the exact integer square root of |s|·2^16 (Q16 (rad/s)^½).
+    Integrated per sample in Q40 A (Ts·di_q*/dt is a current step): iq_x += Ts·u_eq + Ts·k1|s|^½
+    sgn s + Ts·u1, with Ts·u1 (u1_x) += Ts²·k2·sgn s; iq_x is the command itself, clamped to ±Imax.
+    Ts·u_eq = Ts(a − c)·iq + Ts(c − a)·L + ΔT + Ts·c·ω̇*/χ, a = B/J, with L = (Bω + T̂_L)/k_t: the
+    ESO's iq_ff (T̂_L = −J d̂ − Bω), or (B/k_t)·ω without the ESO (T̂_L = 0); ΔT = Ts·dT̂_L/dt/k_t
+    = ΔL − (B/k_t)Δω with the ESO, 0 without. |s|^½ is the exact isqrt(|s|·2^12) (Q12); with
+    ``units: rpm`` the constant carries (60/2π)^½. With ``phi`` > 0, inside |s| < φ the sgn(s) of
+    u1 is s/φ and |s|^½ sgn(s) is s/√φ (both continuous at the layer's edge).
     """
 
     name = "super_twisting"
+    STATE_FIELDS = (*FixedController.STATE_FIELDS, "ed_prev", "edot", "ed_started", "u1_x", "iq_x",
+                    "L_prev", "w_prev", "l_started")  # fmt: skip
+    STATE_INT64 = ("ed_prev", "u1_x", "iq_x")
+    LAW_STATES = ("ed_prev", "edot", "u1_x", "iq_x", "L_prev", "w_prev")
 
-    def step(self, wref_q16: int, w_q16: int, iq_q16: int) -> int:
-        (K1M, K1R, K1S, K2TS, UMAX, NUMAX) = self._k
+    def _reset_law(self) -> None:
+        self.u1_x = 0
+        self.iq_x = 0
+        self.L_prev = 0
+        self.w_prev = 0
+        self.l_started = 0
+
+    def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
+        (CSM, CSR, CSS, K1M, K1R, K1S, K2T, U1MAX, ACM, ACR, ACS, CAM, CAR, CAS,
+         BKM, BKR, BKS, BLM, BLR, BLS, DCM, DCR, DCS, PHI, IPM, IPR, IPS, K2M, K2R, K2S,
+         KLM, KLR, KLS) = self._k  # fmt: skip
         e, ff = self._front(wref_q16, w_q16, iq_q16)
-        s = e
+        ed = self._edot(w_q16, dwref_q12)
+        s = self._s32(ed + ((e * CSM + CSR) >> CSS), "s")
         self.s = s
-        v = self.u1
-        if s > 0:
-            a_s = s
-            if self.cdir <= 0:
-                v = v + K2TS
-                if v > UMAX:
-                    v = UMAX
-        elif s < 0:
-            a_s = -s
-            if a_s > I32_MAX:
-                a_s = I32_MAX
-                self._sat("abs_s")
-            if self.cdir >= 0:
-                v = v - K2TS
-                if v < NUMAX:
-                    v = NUMAX
+        a_s = s if s >= 0 else self._s32(-s, "abs_s")
+        if a_s < PHI:  # boundary layer: sat(s/φ) for sgn(s), s/√φ for |s|^½ sgn(s)
+            if s:
+                frac = (s * IPM + IPR) >> IPS  # s/φ, Q30
+                self.u1_x = self._integrate(self.u1_x, (frac * K2M + K2R) >> K2S, U1MAX, "u1")
+            t = (s * KLM + KLR) >> KLS  # Ts·k1·U·s/√φ, Q40 A
         else:
-            a_s = 0
-        self.u1 = v
-        t = (isqrt(a_s << 16) * K1M + K1R) >> K1S
-        if t > I32_MAX:
-            t = I32_MAX
-            self._sat("k1_term")
-        u = (t if s >= 0 else -t) + ((v + X_TO_I_RND) >> X_TO_I)
-        if u > I32_MAX:
-            u = I32_MAX
-            self._sat("law")
-        elif u < I32_MIN:
-            u = I32_MIN
-            self._sat("law")
-        return self._finish(u, ff)
+            self.u1_x = self._integrate(self.u1_x, K2T if s > 0 else -K2T, U1MAX, "u1")
+            t = (isqrt(a_s << 12) * K1M + K1R) >> K1S  # Ts·k1·U^½·|s|^½, Q40 A
+            if s < 0:
+                t = -t
+        if self.eso_enabled:
+            L = ff
+            if not self.l_started:
+                self.L_prev = L
+                self.w_prev = w_q16
+                self.l_started = 1
+            dT = ((L - self.L_prev) << LONG_GUARD) - (((w_q16 - self.w_prev) * BKM + BKR) >> BKS)
+        else:
+            L = (w_q16 * BLM + BLR) >> BLS  # (B/k_t)·ω, Q16 A
+            dT = 0
+        self.L_prev = L
+        self.w_prev = w_q16
+        du = ((iq_q16 * ACM + ACR) >> ACS) + ((L * CAM + CAR) >> CAS) + dT + ((dwref_q12 * DCM + DCR) >> DCS)
+        du = du + t + self.u1_x
+        acc = self.iq_x + du
+        if acc > LONG_MAX:
+            acc = LONG_MAX
+            self._sat("iq_x")
+        elif acc < LONG_MIN:
+            acc = LONG_MIN
+            self._sat("iq_x")
+        self.integ = self._s32((du + LONG_RND) >> LONG_GUARD, "didt")
+        self.u1 = (self.u1_x + LONG_RND) >> LONG_GUARD
+        iq = (acc + LONG_RND) >> LONG_GUARD
+        out = self._finish(iq, 0)
+        self.iq_ff = ff
+        self.iq_x = acc if out == iq else out << LONG_GUARD
+        return out
 
 
 FIXED_CLASSES: dict[str, type[FixedController]] = {

@@ -10,19 +10,21 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-from firmware_model.qformats import POW_INDEX_BITS, Q_GL, Q_M, Table
+from firmware_model.qformats import POW_INDEX_BITS, Q_M, Table
 
 QConst = tuple[int, int, int]  # (M, R, S): y = (x·M + R) >> S
 
 M_BITS = 30  # |M| < 2^30: x·M + R fits a signed int64 for any int32 x
 
 
-def qconst(value: float, q_in: int, q_out: int) -> QConst:
+def qconst(value: float, q_in: int, q_out: int, in_bits: int = 31) -> QConst:
     """(M, R, S) with (x·M + R) >> S ≈ x·value for x in Q``q_in`` and the result in Q``q_out``.
 
     S is the largest shift (≤ 62) that keeps |M| < 2^30, so the constant's relative error is
     ≤ 2^−30 (constants smaller than 2^−32 of the output LSB lose precision; none in the ranges).
-    Raises ValueError if the constant cannot be represented (|value·2^(q_out−q_in)| ≥ 2^30).
+    For an operand known to be narrower than int32 (|x| < 2^in_bits, e.g. a square root) the
+    multiplier may grow to |M| < 2^(61 − in_bits) with S = 0, the product still within int64.
+    Raises ValueError if the constant cannot be represented.
     """
     c = float(value) * 2.0 ** (q_out - q_in)
     if not math.isfinite(c):
@@ -35,8 +37,8 @@ def qconst(value: float, q_in: int, q_out: int) -> QConst:
     while abs(m) >= 1 << M_BITS and s > 0:
         s -= 1
         m = round(c * 2.0**s)
-    if abs(m) >= 1 << M_BITS:
-        raise ValueError(f"constant {value!r} (Q{q_in}→Q{q_out}) is too large for an int32 multiplier")
+    if abs(m) >= 1 << max(M_BITS, 61 - in_bits):
+        raise ValueError(f"constant {value!r} (Q{q_in}→Q{q_out}) is too large for its multiplier")
     return (m, (1 << (s - 1)) if s > 0 else 0, s)
 
 
@@ -84,20 +86,17 @@ def _rsqrt_seed() -> Table:
 RSQRT_SEED: Table = _rsqrt_seed()
 
 
-def gl_weights_q(beta: float, n: int) -> Table:
-    """Grünwald–Letnikov weights of D^β (β ∈ (0,1)) in Q30, newest sample first, n of them.
-
-    w_0 = 1, w_j = w_(j−1)·(1 − (β+1)/j) (all w_j < 0 for j ≥ 1, Σ_j |w_j| < 2): the MAC
-    Σ w_j·e_(k−j) of int32 samples fits a signed int64 accumulator for n ≤ 512.
-    """
+def gl_weights(q: float, n: int) -> list[float]:
+    """Grünwald–Letnikov weights w_j = (−1)^j C(q, j) of D^q, j = 0..n−1, newest sample first
+    (q < 0: a fractional integral of order −q), by w_j = w_(j−1)·(1 − (q + 1)/j)."""
     w = [1.0]
     for j in range(1, n):
-        w.append(w[-1] * (1.0 - (beta + 1.0) / j))
-    return Table(round(x * 2.0**Q_GL) for x in w)
+        w.append(w[-1] * (1.0 - (q + 1.0) / j))
+    return w
 
 
 def gl_truncation(beta: float, n: int) -> float:
-    """Σ_(j ≥ n) |w_j| = |Σ_(j < n) w_j| = Π_(j=1..n−1)(1 − β/j) ≈ n^(−β)/Γ(1−β).
+    """Σ_(j ≥ n) |w_j| of D^β, β ∈ (0, 1): = |Σ_(j < n) w_j| = Π_(j=1..n−1)(1 − β/j) ≈ n^(−β)/Γ(1−β).
 
     The short-memory error of D^β e is ≤ this · h^(−β) · sup|e| over the forgotten past
     (Podlubny's short-memory principle: ≤ sup|e|·L^(−β)/Γ(1−β) for a window L = n·h).
@@ -106,3 +105,27 @@ def gl_truncation(beta: float, n: int) -> float:
     for j in range(1, n):
         p *= 1.0 - beta / j
     return p
+
+
+ACC_BITS = 63  # a signed int64 accumulator
+SAMPLE_BITS = 31  # |e| < 2^31 (an int32 sample)
+
+
+def block_weights(weights: list[float], acc_bits: int = ACC_BITS, sample_bits: int = SAMPLE_BITS) -> tuple[Table, int]:
+    """Quantise real weights into one Q format chosen for the whole block (block floating point).
+
+    Q is the largest shift with max|w|·2^Q < 2^30 (each product w·e of an int32 sample fits
+    int64 with room) and Σ|w|·2^Q ≤ 2^(acc_bits − sample_bits): the MAC of samples below
+    2^sample_bits then stays below 2^acc_bits whatever they are (acc_bits = 62 leaves room for the
+    difference of two sums). Returns (Table of round(w·2^Q), Q).
+    """
+    top = max((abs(x) for x in weights), default=0.0)
+    total = math.fsum(abs(x) for x in weights)
+    if top == 0.0:
+        return Table(0 for _ in weights), 30
+    budget = acc_bits - sample_bits
+    q = min(29 - math.floor(math.log2(top)), budget - math.ceil(math.log2(total)), 62)
+    while q > 0 and (max(abs(round(x * 2.0**q)) for x in weights) >= 1 << 30 or
+                     sum(abs(round(x * 2.0**q)) for x in weights) > 1 << budget):
+        q -= 1  # fmt: skip
+    return Table(round(x * 2.0**q) for x in weights), q

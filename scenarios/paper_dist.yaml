@@ -16,4 +16,5 @@ load:
     - {t: 0.6, torque: 0.0}
 controller:
   name: super_twisting
+  gains: tuned  # or paper: the paper's Table tab:ctrl_tuning_values (pmsm-hil run --gains paper)
   eso: {enabled: true, bandwidth: 1000.0}

@@ -15,4 +15,5 @@ load:
   steps: []
 controller:
   name: super_twisting
+  gains: tuned  # or paper: the paper's Table tab:ctrl_tuning_values (pmsm-hil run --gains paper)
   eso: {enabled: true, bandwidth: 1000.0}

@@ -104,8 +104,8 @@ CTRL: dict[str, tuple[str, str, Style, bool]] = {
     "rx_bad": _s("/bus/dropped/ctrl_rx_bad", "controller rx bad frames [cumulative]", "step"),
     # firmware TELEMETRY_FIELDS (firmware_model/qformats.py), SI
     "e": _s("/controller/e", "e = ω_ref − ω [rad/s]"),
-    "s": _s("/controller/s", "sliding variable s [rad/s; rad/s² terminal]", "chatter"),
-    "integ": _s("/controller/integ", "integral part of s [rad/s]"),
+    "s": _s("/controller/s", "sliding variable s [rad/s: CSMC ISMC FOSMC; rad/s²: TSMC ASMC STSMC]", "chatter"),
+    "integ": _s("/controller/integ", "λ∫e (ISMC), fractional part of s (FOSMC) [rad/s]; di_q*/dt (STSMC) [A/s]"),
     "iq_ff": _s("/controller/iq_ff", "ESO feed-forward −d̂/χ [A]"),
     "iq_unsat": _s("/currents/iq_unsat", "iq* before the ±Imax clamp [A]", "chatter", False),
 }
@@ -113,9 +113,9 @@ CTRL: dict[str, tuple[str, str, Style, bool]] = {
 _CTRL_ALIASES: dict[tuple[str, ...], tuple[str, str, Style, bool]] = {
     ("eso_w", "w_hat", "z1", "w_est"): _s("/speed/eso", "ω̂ ESO [rad/s]"),
     ("gain", "k_hat", "K_hat", "k_adapt", "adaptive_gain"): _s(
-        "/controller/adaptive_gain", "adaptive switching gain K̂ [rad/s²]"),
+        "/controller/adaptive_gain", "adaptive switching gain Ω [rad/s³]"),
     ("u1", "st_v", "v_st", "u_int"): _s(
-        "/controller/super_twisting/u1", "integral/switching current state u1 [A]", "chatter"),
+        "/controller/super_twisting/u1", "switching integral: ∫sgn term/χ [A]; STSMC u1 [A/s]", "chatter"),
 }
 ESO_TORQUE_ALIASES = ("TL_hat", "T_L_hat", "eso_TL", "TL_est", "T_hat")
 """ESO load-torque estimate already converted to N·m (shown against T_L)."""

@@ -15,22 +15,25 @@ from tests.firmware.plant_sim import CHI, IMAX, LSB, MOTOR, T_LOAD, TS, W_REF, c
 NO_ESO = {"eso": {"enabled": False}}
 
 
-# -- super-twisting: s → 0 in finite time on a double integrator with a bounded disturbance ----
+# -- super-twisting: s → 0 in finite time on an ideal actuator with a bounded disturbance ------
+STA_GAINS = {"base": "paper", "c": 50.0, "k1": 3.0, "k2": 5000.0, "anti_windup": True}
+
+
 def sta_run(Ts: float, fixed: bool, T: float = 0.06) -> tuple[list[float], float]:
-    """Double integrator θ̈ = χ·iq + d(t) (speed ω = θ̇ measured, ideal actuator, exact ZOH
-    integration), d = −3000 + 1000·sin(2π·10 t) rad/s² (|ḋ| ≤ 6.3e4 < k2); ω_ref = 50 rad/s,
-    s = e = ω_ref − ω. Returns s per sample and the time step."""
-    ctrl = make_controller("super_twisting", NO_ESO, MOTOR, Ts, IMAX, "fixed" if fixed else "float")
-    th = w = 0.0
-    wr = 50.0
+    """ω̇ = χ·i_q + d(t) with i_q = i_q* (ideal current loop, no delay), Euler-exact at Ts,
+    d = −3000 + 1000·sin(2π·10 t) rad/s² (not estimated: ESO off, so u_eq has T̂_L = 0); ω_ref =
+    20 rad/s. The surface s = ė + c e then obeys ṡ = −χ(k1|s|^½ sgn s + u1) + ρ(t) with
+    |dρ/dt| = |c·ḋ + d̈| ≤ 7.1e6 rad/s⁴ < χ·k2 = 1.9e7. Returns s per sample and the time step."""
+    ctrl = make_controller("super_twisting", {"eso": {"enabled": False}, "gains": STA_GAINS}, MOTOR, Ts, IMAX,
+                           "fixed" if fixed else "float")  # fmt: skip
+    w = iq = 0.0
     out = []
+    scale = ctrl.TELEMETRY_SCALE[1]
     for k in range(round(T / Ts)):
         d = -3000.0 + 1000.0 * math.sin(2.0 * math.pi * 10.0 * k * Ts)
-        u = ctrl.step(q16(wr), q16(w), 0) * LSB if fixed else ctrl.step(wr, w, 0.0)
-        a = CHI * u + d
-        th += w * Ts + 0.5 * a * Ts * Ts
-        w += a * Ts
-        out.append(wr - w)
+        iq = ctrl.step(q16(20.0), q16(w), q16(iq)) * LSB if fixed else ctrl.step(20.0, w, iq)
+        w += (CHI * iq + d) * Ts
+        out.append(ctrl.s * scale)
     return out, Ts
 
 
@@ -42,19 +45,18 @@ def band_and_reach(s: list[float], Ts: float) -> tuple[float, float]:
 
 
 def test_super_twisting_reaches_s_zero_in_finite_time():
-    k2 = default_gains("super_twisting")["k2"]
     res = [band_and_reach(*sta_run(Ts, fixed=False)) for Ts in (1e-4, 5e-5, 2.5e-5)]
     (b1, t1), (b2, t2), (b3, t3) = res
     # second-order sliding: the residual |s| shrinks as Ts² (an asymptotic or first-order sliding
     # law would shrink as Ts or not at all) ...
     assert 3.5 < b1 / b2 < 4.5 and 3.5 < b2 / b3 < 4.5
-    assert b1 <= 10.0 * k2 * 1e-4**2
     # ... while the reaching time does not depend on Ts: it is finite (s = 0 in the limit Ts → 0)
-    assert max(t1, t2, t3) < 0.02
+    assert max(t1, t2, t3) < 0.03
     assert max(t1, t2, t3) - min(t1, t2, t3) < 0.1 * t3
-    # the fixed-point controller does the same at 10 kHz
+    # the fixed-point controller does the same at 10 kHz, its band widened by ė's quantisation
+    # (one Q16 LSB of speed per sample is 2^−16/Ts = 0.15 rad/s² of s)
     bf, tf = band_and_reach(*sta_run(1e-4, fixed=True))
-    assert bf < 1.1 * b1 + 4 * LSB and abs(tf - t1) < 0.1 * t1
+    assert bf < 1.1 * b1 + 4 * LSB / 1e-4 and abs(tf - t1) < 0.1 * t1
 
 
 # -- ESO -------------------------------------------------------------------------------------------
@@ -120,7 +122,8 @@ def test_no_drift_at_zero_error(name, arith):
         t0 = ctrl.telemetry()
         outs = [step() for _ in range(20000)]
         t1 = ctrl.telemetry()
-        assert abs(outs[-1] - expect) < 2 * LSB
+        if name != "super_twisting":  # its i_q* is its own state: it holds where it is
+            assert abs(outs[-1] - expect) < 2 * LSB
         assert max(outs) - min(outs) <= (LSB if fixed else 1e-9), f"{name} drifts at e = 0"
         for f in ("integ", "u1", "gain"):
             k = ctrl.TELEMETRY_FIELDS.index(f)
@@ -128,49 +131,57 @@ def test_no_drift_at_zero_error(name, arith):
 
 
 @pytest.mark.parametrize("arith", ["fixed", "float"])
-def test_fractional_integral_stops_when_the_memory_has_flushed(arith):
-    """I^α e = ∫D^(1−α) e: after a burst of error and N samples of e = 0 the GL sum is exactly 0
-    and the fractional integral holds its value forever (no drift of the short-memory operator)."""
+def test_fractional_memory_flushes_and_the_switching_integral_holds(arith):
+    """After a burst of error and N samples of e = 0 the GL sums are exactly 0 (the short memory
+    forgets), s = 0, and the printed law's k_s∫sgn(s)dt holds its value forever."""
     n_mem = int(default_gains("fractional")["memory"])
     ctrl = make_controller("fractional", NO_ESO, MOTOR, TS, IMAX, arith)
     fixed = arith == "fixed"
-    k = ctrl.TELEMETRY_FIELDS.index("integ")
+    i_s, i_u1 = ctrl.TELEMETRY_FIELDS.index("integ"), ctrl.TELEMETRY_FIELDS.index("u1")
     for _ in range(100):
         ctrl.step(q16(1.0), 0, 0) if fixed else ctrl.step(1.0, 0.0, 0.0)
     for _ in range(n_mem):
         ctrl.step(0, 0, 0) if fixed else ctrl.step(0.0, 0.0, 0.0)
-    held = ctrl.telemetry()[k]
+    assert ctrl.telemetry()[i_s] == 0 and ctrl.telemetry()[1] == 0
+    held = ctrl.telemetry()[i_u1]
     assert held != 0
     for _ in range(5000):
         ctrl.step(0, 0, 0) if fixed else ctrl.step(0.0, 0.0, 0.0)
-    assert ctrl.telemetry()[k] == held
+    assert ctrl.telemetry()[i_u1] == held
 
 
 # -- anti-windup -------------------------------------------------------------------------------
 @pytest.mark.parametrize("arith", ["fixed", "float"])
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_integrators_do_not_wind_up_while_clamped(name, arith):
-    """Locked rotor (ω = 0) under a 73.3 rad/s reference: iq* sits at +Imax for 3000 samples.
-    Once clamped, no integrator state (integ, u1, adaptive gain) may move further towards the
-    clamped side; then a reference reversal must unclamp at once (nothing stored to unwind)."""
+    """Locked rotor (ω = 0) under a 1000 rad/s reference: iq* is pinned at +Imax. On every sample
+    that follows a clamped one, no integrator state (λ∫e, the switching integral u1) may move
+    further towards the clamped side; then a reference reversal must unclamp at once (nothing
+    stored to unwind)."""
     fixed = arith == "fixed"
     ctrl = make_controller(name, NO_ESO, MOTOR, TS, IMAX, arith)
-    idx = [ctrl.TELEMETRY_FIELDS.index(f) for f in ("integ", "u1", "gain")]
-    scale = ctrl.TELEMETRY_SCALE
+    assert default_gains(name).get("anti_windup", True)  # the tuned set integrates conditionally
+    idx = ctrl.TELEMETRY_FIELDS.index("integ" if name == "integral" else "u1")
+    scale = ctrl.TELEMETRY_SCALE[idx]
 
     def step(wr: float) -> float:
         return ctrl.step(q16(wr), 0, q16(IMAX)) * LSB if fixed else ctrl.step(wr, 0.0, IMAX)
 
-    first = None
+    clamped_samples = 0
+    prev_out, prev_state = 0.0, 0.0
     for k in range(3000):
-        out = step(W_REF)
-        states = [ctrl.telemetry()[i] * scale[i] for i in idx]
-        if out >= IMAX - 1e-9 and first is None:
-            first = states
-        elif first is not None:
-            assert out >= IMAX - 1e-9
-            for a, b in zip(states, first, strict=True):
-                assert a <= b + 1e-12, f"{name}: integrator wound up at sample {k}"
-    assert first is not None, "never clamped"
-    out = [step(-W_REF) for _ in range(3)]
+        out = step(1000.0)
+        state = ctrl.telemetry()[idx] * scale
+        if prev_out >= IMAX - 1e-9:
+            clamped_samples += 1
+            assert state <= prev_state + 1e-12, f"{name}: integrator wound up at sample {k}"
+        elif prev_out <= -IMAX + 1e-9:
+            assert state >= prev_state - 1e-12, f"{name}: integrator wound up at sample {k}"
+        prev_out, prev_state = out, state
+    assert clamped_samples > 2000, "never pinned at the clamp"
+    assert prev_out >= IMAX - 1e-9
+    # a fractional integral remembers its window (a FIR, not a wound-up state): it unclamps once
+    # the window has seen the reversal
+    n_rev = 3 + (int(default_gains(name)["memory"]) if name == "fractional" else 0)
+    out = [step(-1000.0) for _ in range(n_rev)]
     assert out[-1] < IMAX - 1.0

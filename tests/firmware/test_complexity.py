@@ -44,7 +44,7 @@ def test_counting_int_counts_each_operation_once():
 
 
 def test_measure_reports_measured_figures():
-    res = measure("super_twisting", steps=300, repeats=1)
+    res = measure("super_twisting", steps=300, repeats=1, controller_cfg={"gains": "paper"})  # no layer
     keys = "ops ops_max ops_total state_bytes buffer_bytes param_bytes table_bytes us_median us_p99 sat_count"
     for key in keys.split():
         assert key in res
@@ -59,8 +59,9 @@ def test_measure_reports_measured_figures():
 
 def test_gl_memory_costs_exactly_one_mac_per_sample_of_memory():
     n = int(default_gains("fractional")["memory"])
-    a = measure("fractional", steps=200, repeats=1)
-    b = measure("fractional", steps=200, repeats=1, controller_cfg={"gains": {"memory": n // 2}})
+    # φ = 0: sgn(s) takes no multiply, so nothing else in the step depends on the memory's effect
+    a = measure("fractional", steps=200, repeats=1, controller_cfg={"gains": {"phi": 0.0}})
+    b = measure("fractional", steps=200, repeats=1, controller_cfg={"gains": {"phi": 0.0, "memory": n // 2}})
     assert a["ops"]["mul"] - b["ops"]["mul"] == pytest.approx(n - n // 2, abs=1e-9)
     assert a["ops"]["add"] - b["ops"]["add"] == pytest.approx(n - n // 2, abs=1e-9)
     assert a["buffer_bytes"] == 4 * n and b["buffer_bytes"] == 4 * (n // 2)

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from firmware_model import fixedpoint as fp
 from firmware_model.qformats import I32_MAX, I32_MIN
-from firmware_model.tables import gl_truncation, gl_weights_q, pow_table, qconst
+from firmware_model.tables import block_weights, gl_truncation, gl_weights, pow_table, qconst
 
 i32 = st.integers(I32_MIN, I32_MAX)
 # values near the bounds are where wraps hide: mix them in explicitly
@@ -147,15 +147,51 @@ def test_pow_frac_within_stated_bound(pq, x):
 
 
 @settings(deadline=None)
-@given(st.floats(0.05, 0.95), st.integers(4, 512), st.lists(i32e, min_size=1, max_size=512))
-def test_gl_mac_exact_rounding_and_weights(beta, n, samples):
-    w = gl_weights_q(beta, n)
-    assert w[0] == 1 << 30 and all(x <= 0 for x in w[1:])
-    assert sum(abs(x) for x in w) < 2 << 30  # Σ|w| < 2: the int64 accumulator cannot overflow
+@given(st.floats(0.05, 0.95), st.integers(4, 512))
+def test_gl_weights_partial_sums_are_the_truncation(beta, n):
+    w = gl_weights(beta, n)
+    assert w[0] == 1.0 and all(x <= 0 for x in w[1:])
+    assert math.fsum(abs(x) for x in w) < 2.0  # Σ|w| < 2 for a derivative of order β < 1
     # the weights' partial sum is the stated truncation (the part of Σ w = 0 that is dropped)
-    assert math.isclose(sum(w) / 2**30, gl_truncation(beta, n), rel_tol=1e-6, abs_tol=n * 2**-30)
-    hist = (samples + [0] * n)[:n]
-    acc = fp.gl_mac(w, hist)
-    exact = Fraction(sum(a * b for a, b in zip(w, hist, strict=True)), 1 << 30)
-    assert acc == math.floor(exact + Fraction(1, 2))
-    assert abs(sum(a * b for a, b in zip(w, hist, strict=True))) < 1 << 62
+    assert math.isclose(math.fsum(w), gl_truncation(beta, n), rel_tol=1e-9, abs_tol=1e-15)
+    # a fractional integral's weights are positive and its sum is Γ(n + α)/(Γ(1 + α)Γ(n))
+    wi = gl_weights(-beta, n)
+    exact = math.exp(math.lgamma(n + beta) - math.lgamma(1 + beta) - math.lgamma(n))
+    assert all(x > 0 for x in wi) and math.isclose(math.fsum(wi), exact, rel_tol=1e-9)
+
+
+@settings(deadline=None)
+@given(
+    st.lists(st.floats(-1e4, 1e4, allow_subnormal=False), min_size=1, max_size=300),
+    st.sampled_from([62, 63]),
+    st.sampled_from([26, 31]),
+)
+def test_block_weights_choose_the_largest_safe_q(ws, acc_bits, sample_bits):
+    table, q = block_weights(ws, acc_bits=acc_bits, sample_bits=sample_bits)
+    if all(x == 0.0 for x in ws):
+        assert all(x == 0 for x in table)
+        return
+    assert all(abs(t) < 1 << 30 for t in table)
+    assert sum(abs(t) for t in table) <= 1 << (acc_bits - sample_bits)
+    # the MAC of the worst samples (each of the weight's sign, full scale) fits the accumulator
+    worst = sum(abs(t) for t in table) * (1 << sample_bits)
+    assert worst <= 1 << acc_bits
+    for t, x in zip(table, ws, strict=True):  # each weight rounded to ½ LSB of its Q
+        assert abs(Fraction(t) - Fraction(x) * 2**q) <= Fraction(1, 2)
+    # and Q is the largest that keeps both limits: Q + 1 would break one
+    t2 = [round(x * 2.0 ** (q + 1)) for x in ws]
+    assert q == 62 or max(abs(t) for t in t2) >= 1 << 30 or sum(abs(t) for t in t2) > 1 << (acc_bits - sample_bits)
+
+
+@settings(max_examples=500, deadline=None)
+@given(
+    st.integers(-(1 << 62), 1 << 62),
+    st.integers(-(1 << 30) + 1, (1 << 30) - 1),
+    st.integers(0, 80),
+)
+def test_mul_norm_within_a_relative_2_pow_minus_30(x, m, sh):
+    y = fp.mul_norm(x, m, sh)
+    exact = Fraction(x * m, 1 << sh)
+    # ½ LSB of rounding, plus the bits of x dropped by the normalisation (≤ 2^−30 relative to x)
+    tol = Fraction(1, 2) + abs(Fraction(m, 1 << sh)) * (abs(x) >> 30) + 1
+    assert abs(y - exact) <= tol

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import firmware_model
-from firmware_model import CONTROLLER_NAMES, GAIN_RANGES, default_gains, make_controller, validate_gains
+from firmware_model import CONTROLLER_NAMES, LAWS, default_gains, law_params, make_controller, validate_gains
 from firmware_model.qformats import I32_MAX, I32_MIN
 from firmware_model.reference import ReferenceGenerator
 from tests.firmware.plant_sim import IMAX, LSB, MOTOR, TS, closed_loop, q16
@@ -25,13 +25,17 @@ def test_names_and_defaults():
     )
     for name in CONTROLLER_NAMES:
         g = default_gains(name)
-        assert set(g) == set(GAIN_RANGES[name])
+        spec = law_params(name)
+        assert list(g) == list(spec)  # every parameter, in the law's order
         for k, v in g.items():
-            lo, hi = GAIN_RANGES[name][k]
-            assert lo <= v <= hi
-        g["k" if "k" in g else next(iter(g))] = -1.0
+            p = spec[k]
+            if p.kind in ("gain", "option"):
+                assert p.lo <= v <= p.hi
+            elif p.kind == "reading":
+                assert v in p.choices
+        g[next(iter(g))] = -1.0
         assert default_gains(name) != g  # a copy, not the table itself
-        assert validate_gains(name, {}) == default_gains(name)
+        assert validate_gains(name, {}) == default_gains(name) == validate_gains(name, "tuned")
 
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
@@ -39,7 +43,7 @@ def test_unknown_gain_names_the_gain_and_the_allowed_ones(name):
     with pytest.raises(ValueError) as exc:
         make_controller(name, {"gains": {"bogus_gain": 1.0}}, MOTOR, TS, IMAX)
     msg = str(exc.value)
-    assert "bogus_gain" in msg and all(g in msg for g in GAIN_RANGES[name])
+    assert "bogus_gain" in msg and all(p.name in msg for p in LAWS[name])
     assert "\n" not in msg
 
 
@@ -79,24 +83,36 @@ def test_adaptive_bounds_and_integer_memory_are_checked():
         validate_gains("adaptive", {"omega_r": 2000.0, "H": 1000.0})
     with pytest.raises(ValueError, match="integer"):
         validate_gains("fractional", {"memory": 10.5})
+    with pytest.raises(ValueError, match="one of continuous, printed"):
+        validate_gains("terminal", {"sat": "smooth"})
+    with pytest.raises(ValueError, match="true or false"):
+        validate_gains("integral", {"anti_windup": 1})
+    with pytest.raises(ValueError, match="needs the ESO"):
+        make_controller("terminal", {"gains": {"edot": "eso"}, "eso": {"enabled": False}}, MOTOR, TS, IMAX)
 
 
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
-def test_telemetry_contract(name):
-    fx = make_controller(name, {}, MOTOR, TS, IMAX)
-    fl = make_controller(name, {}, MOTOR, TS, IMAX, arithmetic="float")
+def test_telemetry_contract(name, gains):
+    from tests.firmware.test_twins import sync
+
+    fx = make_controller(name, {"gains": gains}, MOTOR, TS, IMAX)
+    fl = make_controller(name, {"gains": gains}, MOTOR, TS, IMAX, arithmetic="float")
     for c in (fx, fl):
         assert c.TELEMETRY_FIELDS == firmware_model.qformats.TELEMETRY_FIELDS
         assert {"e", "s", "eso_w", "eso_d", "integ", "u1", "gain"} <= set(c.TELEMETRY_FIELDS)
         assert len(c.TELEMETRY_SCALE) == len(c.TELEMETRY_FIELDS)
     assert all(x == 1.0 for x in fl.TELEMETRY_SCALE)
     r = closed_loop(fx, fixed=True, n=1500, load=(1000, 2000))
-    for a, b, c in r["seq"]:  # the same inputs into the twin
-        fl.step(a * LSB, b * LSB, c * LSB)
+    a, b, c = r["seq"][-1]
+    sync(fl, fx)  # the twin in the same state, then one more sample into both
+    fx.step(a, b, c)
+    fl.step(a * LSB, b * LSB, c * LSB)
     si = [v * s for v, s in zip(fx.telemetry(), fx.TELEMETRY_SCALE, strict=True)]
-    # SI = raw·scale agrees with the float twin's SI telemetry, field by field
-    for f, a, b in zip(fx.TELEMETRY_FIELDS, si, fl.telemetry(), strict=True):
-        assert a == pytest.approx(b, rel=1e-3, abs=1e-3), f
+    # SI = raw·scale agrees with the float twin's SI telemetry, field by field (a wrong scale is a
+    # factor of 2^n, χ or Ts; the rounding of a term, e.g. c·|e|^α in s, stays within 1 %)
+    for f, x, y, scale in zip(fx.TELEMETRY_FIELDS, si, fl.telemetry(), fx.TELEMETRY_SCALE, strict=True):
+        assert x == pytest.approx(y, rel=1e-2, abs=4 * scale + 1e-9), f
     assert si[0] == pytest.approx(r["w_ref"] - r["ws"][-2], abs=1e-4)  # e: the last error seen
 
 
@@ -174,6 +190,20 @@ def test_reference_random_access_equals_sequential(steps, ks, rate):
         for k in ks:
             due = [w for t, w in steps if round(t / TS) <= k]
             assert table[k] == (round(due[-1] * 65536) if due else 0)
+
+
+def test_reference_slope_is_the_ramps_own():
+    rate = 37500.0
+    r = ReferenceGenerator([(0.0, 73.3), (0.01, 73.3)], TS, rate=rate)
+    per_tick = round(rate * TS * 65536)
+    slope_q12 = round(per_tick / 65536 / TS * 4096)
+    assert slope_q12 * 2.0**-12 == pytest.approx(rate, rel=1e-4)
+    ramp_ticks = -(-q16(73.3) // per_tick)  # the tick at which the ramp reaches the target
+    assert [r.slope(k) for k in range(3)] == [slope_q12] * 3
+    assert r.slope(ramp_ticks - 1) == slope_q12 and r.slope(ramp_ticks) == 0
+    assert ReferenceGenerator([(0.0, 73.3)], TS).slope(5) == 0  # steps: no slope
+    down = ReferenceGenerator([(0.0, 10.0), (0.002, 0.0)], TS, rate=rate)
+    assert down.slope(20) == -slope_q12
 
 
 def test_reference_rejects_bad_input():

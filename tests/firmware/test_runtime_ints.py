@@ -49,19 +49,20 @@ def test_runtime_module_is_integer_only(module):
     assert violations(path.read_text(), str(path)) == []
 
 
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
 @pytest.mark.parametrize("eso", [True, False])
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
-def test_every_state_field_is_int_after_1000_steps(name, eso):
-    ctrl = make_controller(name, {"eso": {"enabled": eso}}, MOTOR, TS, IMAX)
+def test_every_state_field_is_int_after_1000_steps(name, eso, gains):
+    ctrl = make_controller(name, {"eso": {"enabled": eso}, "gains": gains}, MOTOR, TS, IMAX)
     run = closed_loop(ctrl, fixed=True, n=1000, load=(500, 1000))
     assert all(type(u) is float for u in run["us"])  # (the harness scaled them)
     for obj in (ctrl, ctrl.eso):
         if obj is None:
             continue
-        wide = getattr(obj, "STATE_INT64", ())  # the ESO's two long accumulators (±2^47)
+        wide = getattr(obj, "STATE_INT64", ())  # long accumulators (int64)
         for field in obj.STATE_FIELDS:
             v = getattr(obj, field)
-            bits = 47 if field in wide else 31
+            bits = 63 if field in wide else 31
             assert type(v) is int, f"{name}.{field} is {type(v).__name__}"
             assert -(1 << bits) <= v < 1 << bits, f"{name}.{field} = {v} outside its int{bits + 1} range"
     for buf in ctrl.BUFFER_FIELDS:
@@ -69,4 +70,4 @@ def test_every_state_field_is_int_after_1000_steps(name, eso):
     out = ctrl.step(*run["seq"][-1])
     assert type(out) is int
     assert all(type(v) is int for v in ctrl.telemetry())
-    assert ctrl.sat_count == 0  # the benchmark run never saturates with the default gains
+    assert ctrl.sat_count == 0  # the benchmark run never saturates with either gain set

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from emulator import kernel
-from emulator.config import parse_scenario
+from emulator.config import Scenario
 from emulator.drive import voltage_limit
 from emulator.plant import Plant
 
@@ -17,9 +17,11 @@ KT = 1.5 * 4 * 0.175  # N·m/A with the paper's motor
 
 
 def scenario(**over):
+    """The plant's part of a scenario, schema-checked (no controller is configured: a locked-rotor
+    J = 100 kg·m² is a plant test, not a speed loop the firmware would take)."""
     data = {"duration": 1.0, "reference": {"steps": [{"t": 0.0, "rpm": 700}]}}
     data.update(over)
-    return parse_scenario(data)
+    return Scenario.model_validate(data)
 
 
 def run_const_iq(pl: Plant, iq: float, n: int) -> np.ndarray:
