@@ -151,6 +151,13 @@ def validate_faults(cfg: dict | None, prefix: str = "faults") -> dict[str, Any]:
     return out
 
 
+def _snapshot(msg: can.Message) -> can.Message:
+    """A frame of its own: the same header, a copy of the payload."""
+    return can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
+                       is_fd=msg.is_fd, channel=msg.channel, data=bytes(msg.data[: msg.dlc]), dlc=msg.dlc,
+                       check=False)  # fmt: skip
+
+
 def _unknown_id(frame_id: int) -> int:
     """The first 11-bit ID after ``frame_id`` that the DBC does not define."""
     for d in range(1, 0x800):
@@ -260,7 +267,8 @@ class FaultInjector:
             msg = self._corrupt(msg, kind, self._h(fid, k, "param"))
             cnt[f"corrupt_{kind}"] += 1
         if self._p_delay and self._u(fid, k, "delay") < self._p_delay:
-            heapq.heappush(self._held, (k + self._delay, next(self._order), msg))
+            # held as a copy: its sender packs the next sample into the same object
+            heapq.heappush(self._held, (k + self._delay, next(self._order), _snapshot(msg)))
             cnt["delayed"] += 1
             return out
         cnt["sent"] += 1

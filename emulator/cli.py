@@ -6,6 +6,8 @@
     pmsm-hil view RUN_DIR         open the run's recording.rrd in the Rerun viewer
     pmsm-hil complexity           measured cost of each controller beside the paper's table
     pmsm-hil check SCENARIO       validate a scenario file and print it resolved, gains with units
+    pmsm-hil bench [--gains …] [--scenarios …] [--controllers …] [--realtime] [--workers N] [--out DIR]
+                                  the paper's benchmark: every controller × gain set × scenario, a report
 
 Bad input (scenario, flags, bus) prints one line and exits with status 2.
 """
@@ -63,6 +65,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--steps", type=int, default=20000, help="steps timed per controller (default 20000)")
     c.add_argument("--gains", default="paper,tuned", metavar="SETS",
                    help="comma-separated gain sets or files (default paper,tuned)")  # fmt: skip
+
+    b = sub.add_parser("bench", help="the paper's benchmark: every controller × gain set × scenario, one report")
+    b.add_argument("--gains", default="paper,tuned", metavar="SETS",
+                   help="comma-separated gain sets or gains files (default paper,tuned)")  # fmt: skip
+    b.add_argument("--scenarios", default="paper_nodist,paper_dist", metavar="NAMES",
+                   help="comma-separated scenarios (shipped names or files; default paper_nodist,paper_dist; "
+                        "paper_dist_reversed is the load reversal the paper leaves open)")  # fmt: skip
+    b.add_argument("--controllers", default="all", metavar="NAMES", help=f"comma-separated, or all: {', '.join(CONTROLLERS)}")
+    b.add_argument("--realtime", action="store_true", help="run each as the real pair over the bus (one after the other)")
+    b.add_argument("--workers", type=int, default=0, help="worker processes for lockstep (default: the CPUs)")
+    b.add_argument("--duration", type=float, metavar="S", help="override every scenario's length [s]")
+    b.add_argument("--out", type=Path, default=None, help="report folder (default runs/bench-<time>)")
+    b.add_argument("--no-recording", action="store_true", help="skip comparison.rrd")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
 
     ck = sub.add_parser("check", help="validate a scenario and print it fully resolved")
     ck.add_argument("scenario")
@@ -174,6 +190,46 @@ def cmd_complexity(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    import time
+
+    from emulator.bench import BenchOptions, run_bench
+    from emulator.config import resolve_scenario_path
+
+    def items(text: str, flag: str) -> list[str]:
+        out = [x.strip() for x in text.split(",") if x.strip()]
+        if not out:
+            raise ScenarioError(f"{flag} {text!r}: name at least one")
+        return out
+
+    gains = tuple(_gains_spec(g) for g in items(args.gains, "--gains"))
+    scenarios = tuple(str(resolve_scenario_path(s)) for s in items(args.scenarios, "--scenarios"))
+    ctrls = items(args.controllers, "--controllers")
+    if ctrls == ["all"]:
+        ctrls = list(CONTROLLERS)
+    bad = [c for c in ctrls if c not in CONTROLLERS]
+    if bad:
+        raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+    if args.workers < 0:
+        raise ScenarioError(f"--workers {args.workers}: must be 0 (the CPUs) or more")
+    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
+        raise ScenarioError(f"--duration {args.duration}: must be in (0, 3600] s")
+    # every case must load: refuse a bad scenario or gain set before running anything
+    for s in scenarios:
+        for g in gains:
+            for c in ctrls:
+                ov = {"controller.name": c, "controller.gains": g, **({"duration": args.duration} if args.duration else {})}
+                load_scenario(s, ov)
+    out = args.out or Path("runs") / time.strftime("bench-%Y%m%d-%H%M%S")
+    opts = BenchOptions(gains=gains, scenarios=scenarios, controllers=tuple(ctrls), realtime=args.realtime,
+                        workers=args.workers, out=out, duration=args.duration, progress=not args.quiet,
+                        recording=not args.no_recording, command="pmsm-hil bench " + " ".join(sys.argv[2:]))  # fmt: skip
+    folder = run_bench(opts)
+    print(f"report: {folder / 'report.md'} (and report.html, results.json, results.csv, figures"
+          f"{', comparison.rrd' if opts.recording else ''})")  # fmt: skip
+    return 0
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from emulator.describe import annotated_scenario
 
@@ -185,7 +241,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     handlers = {"run": cmd_run, "replay": cmd_replay, "view": cmd_view, "complexity": cmd_complexity,
-                "check": cmd_check}  # fmt: skip
+                "check": cmd_check, "bench": cmd_bench}  # fmt: skip
     try:
         return handlers[args.cmd](args)
     except ScenarioError as exc:

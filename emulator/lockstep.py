@@ -64,11 +64,23 @@ def run_lockstep(
     replay: ReplayRecord | None = None,
     progress: bool = False,
     stop_flag: Any = None,
+    interface: str = "virtual",
 ) -> LockstepResult:
-    """Run the scenario in lockstep; telemetry goes to the rings when given."""
+    """Run the scenario in lockstep; telemetry goes to the rings when given.
+
+    interface: python-can's ``virtual`` bus (``pmsm-hil run --lockstep``), or ``loopback``
+    (canbus/loopback.py: the same frames without virtual's per-frame deepcopy; the benchmark's).
+    """
     channel = f"pmsm-hil-lockstep-{os.getpid()}-{next(_channels)}"
-    bus_p = can.Bus(interface="virtual", channel=channel)
-    bus_c = can.Bus(interface="virtual", channel=channel)
+    if interface == "loopback":
+        from canbus.loopback import LoopbackBus
+
+        bus_p, bus_c = LoopbackBus(channel), LoopbackBus(channel)
+    elif interface == "virtual":
+        bus_p = can.Bus(interface="virtual", channel=channel)
+        bus_c = can.Bus(interface="virtual", channel=channel)
+    else:
+        raise ValueError(f"lockstep interface must be virtual or loopback, got {interface!r}")
     try:
         plant = PlantNode(
             sc,
@@ -113,20 +125,30 @@ def run_lockstep(
 
 
 class RowCollector:
-    """A ring stand-in that keeps rows in memory (lockstep without shared memory)."""
+    """A ring stand-in that keeps rows in memory (lockstep without shared memory). It keeps each
+    row object as given: the nodes build a fresh one per tick."""
 
     def __init__(self, columns: list[str]) -> None:
         self.columns = columns
-        self.rows: list[tuple] = []
+        self.ks: list[float] = []
+        self.rows: list[object] = []
 
     def write_row(self, k: float, values: object) -> None:
-        self.rows.append((k, *values))  # type: ignore[misc]
+        self.ks.append(k)
+        self.rows.append(values)
 
     def array(self) -> np.ndarray:
-        return np.asarray(self.rows, dtype=np.float64).reshape(len(self.rows), len(self.columns))
+        n = len(self.rows)
+        out = np.empty((n, len(self.columns)), dtype=np.float64)
+        out[:, 0] = self.ks
+        if n:
+            out[:, 1:] = self.rows
+        return out
 
 
-def lockstep_signals(sc: Scenario, replay: ReplayRecord | None = None) -> dict[str, np.ndarray]:
+def lockstep_signals(
+    sc: Scenario, replay: ReplayRecord | None = None, interface: str = "virtual"
+) -> dict[str, np.ndarray]:
     """Run the scenario in lockstep in memory; the signals as signals.parquet holds them."""
     from emulator.plant_node import PLANT_COLUMNS
     from emulator.runfolder import merge_signals
@@ -134,7 +156,7 @@ def lockstep_signals(sc: Scenario, replay: ReplayRecord | None = None) -> dict[s
 
     pr = RowCollector(PLANT_COLUMNS)
     cr = RowCollector(controller_columns(build_controller(sc)))
-    run_lockstep(sc, plant_ring=pr, ctrl_ring=cr, replay=replay)
+    run_lockstep(sc, plant_ring=pr, ctrl_ring=cr, replay=replay, interface=interface)
     return merge_signals(pr.columns, pr.array(), cr.columns, cr.array())
 
 

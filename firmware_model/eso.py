@@ -42,6 +42,7 @@ class FixedEso:
         # L2: Q16 rad/s → Q28 rad/s²; 1/χ: Q12 rad/s² → Q16 A
         self._k = (*ts_q, *chits_q, *l1_q, *l2_q, *invchi_q)
         self.sat_counts: dict[str, int] = {}
+        self.sat_total = 0
         self.reset()
 
     def reset(self) -> None:
@@ -51,9 +52,11 @@ class FixedEso:
         self.z2x = 0
         self.started = 0
         self.sat_counts.clear()
+        self.sat_total = 0
 
     def _sat(self, site: str) -> None:
         self.sat_counts[site] = self.sat_counts.get(site, 0) + 1
+        self.sat_total += 1
 
     def update(self, w: int, u: int) -> int:
         """One observer step with the measured speed w (Q16) and current u (Q16); returns iq_ff Q16."""

@@ -17,6 +17,8 @@ a set name, a file, or (the scenario key only) a mapping with an optional ``base
 
 from __future__ import annotations
 
+import copy
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -45,14 +47,22 @@ def _source_path(spec: str, base_dir: Path | None) -> Path:
     return p
 
 
+@lru_cache(maxsize=64)
+def _parsed(path: str, mtime_ns: int, size: int) -> Any:
+    """A gains file's YAML, parsed once per version of the file (a run reads the set ~3 times)."""
+    return read_yaml_file(path, "gains", MAX_FILE_BYTES)
+
+
 def read_gains_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """The controller mappings of a gains file, as written (not yet completed or validated)."""
     p = Path(path)
     try:
-        data = read_yaml_file(p, "gains", MAX_FILE_BYTES)
+        st = p.stat()
+        data = copy.deepcopy(_parsed(str(p), st.st_mtime_ns, st.st_size))
+    except FileNotFoundError:
+        raise GainsError(f"{p}: no such gains file (built-in sets: {', '.join(BUILTIN_SETS)})") from None
     except YamlFileError as exc:
-        hint = f" (built-in sets: {', '.join(BUILTIN_SETS)})" if "no such" in str(exc) else ""
-        raise GainsError(f"{exc}{hint}") from None
+        raise GainsError(str(exc)) from None
     if not isinstance(data, dict) or not data:
         raise GainsError(f"{p}: a gains file is a mapping of controller name to its gains, one per controller")
     for name, m in data.items():

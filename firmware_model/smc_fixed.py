@@ -103,6 +103,7 @@ class FixedController:
         for key, val in (extra or {}).items():
             setattr(self, key, val)
         self._sats: dict[str, int] = {}
+        self._sat_total = 0
         self.reset()
 
     # -- bookkeeping --------------------------------------------------------------------------
@@ -126,6 +127,7 @@ class FixedController:
         for key, val in self._init.items():
             setattr(self, key, val)
         self._sats.clear()
+        self._sat_total = 0
         if self.eso is not None:
             self.eso.reset()
 
@@ -135,10 +137,8 @@ class FixedController:
     @property
     def sat_count(self) -> int:
         """Total arithmetic saturations since reset (controller + ESO)."""
-        n = sum(self._sats.values())
-        if self.eso is not None:
-            n += sum(self.eso.sat_counts.values())
-        return n
+        eso = self.eso
+        return self._sat_total + (eso.sat_total if eso is not None else 0)
 
     @property
     def sat_counts(self) -> dict[str, int]:
@@ -151,6 +151,7 @@ class FixedController:
 
     def _sat(self, site: str) -> None:
         self._sats[site] = self._sats.get(site, 0) + 1
+        self._sat_total += 1
 
     def telemetry(self) -> tuple[int, ...]:
         """Raw integers of TELEMETRY_FIELDS; SI = raw · TELEMETRY_SCALE."""

@@ -23,7 +23,7 @@ import rerun.blueprint as rrb
 from viz.entities import ESO_TORQUE_ALIASES, Series
 from viz.send import index_columns, log_series_style, send_scalars
 
-__all__ = ["SIGNALS", "write_comparison"]
+__all__ = ["SIGNALS", "write_comparison", "write_grouped_comparison"]
 
 # (entity leaf, candidate columns in order of preference, plot title with unit)
 SIGNALS: tuple[tuple[str, tuple[str, ...], str], ...] = (
@@ -57,51 +57,81 @@ def write_comparison(path: str | Path, runs: Mapping[str, Mapping[str, object]],
 
     Raises ValueError (one line) on an empty `runs`, a run without ``t`` or columns of unequal length.
     """
-    if not runs:
+    return write_grouped_comparison(path, {"": runs}, title=title)
+
+
+def _columns(name: str, cols: Mapping[str, object]) -> dict[str, np.ndarray]:
+    arrs = {str(c): np.asarray(v, dtype=np.float64).ravel() for c, v in cols.items()}
+    if "t" not in arrs:
+        raise ValueError(f"write_comparison: run {name!r} has no 't' column")
+    n = len(arrs["t"])
+    bad = sorted(c for c, a in arrs.items() if len(a) != n)
+    if bad:
+        raise ValueError(f"write_comparison: run {name!r}: columns {bad} differ in length from t ({n})")
+    arrs.setdefault("k", np.arange(n, dtype=np.float64))
+    if "e" not in arrs and "w_ref" in arrs and "w" in arrs:
+        arrs["e"] = arrs["w_ref"] - arrs["w"]
+    return arrs
+
+
+def write_grouped_comparison(path: str | Path, groups: Mapping[str, Mapping[str, Mapping[str, object]]], *,
+                             title: str | None = None) -> Path:
+    """Write ONE .rrd at `path` with groups of runs (group -> name -> columns), each group under
+    ``/compare/<group>/…`` with its own tab of the same plots (a group "" is the top level, no tab).
+    Colours are per run name, the same in every group. Returns the path."""
+    if not groups or not any(groups.values()):
         raise ValueError("write_comparison: no runs given")
-    data: dict[str, dict[str, np.ndarray]] = {}
-    for name, cols in runs.items():
-        arrs = {str(c): np.asarray(v, dtype=np.float64).ravel() for c, v in cols.items()}
-        if "t" not in arrs:
-            raise ValueError(f"write_comparison: run {name!r} has no 't' column")
-        n = len(arrs["t"])
-        bad = sorted(c for c, a in arrs.items() if len(a) != n)
-        if bad:
-            raise ValueError(f"write_comparison: run {name!r}: columns {bad} differ in length from t ({n})")
-        arrs.setdefault("k", np.arange(n, dtype=np.float64))
-        if "e" not in arrs and "w_ref" in arrs and "w" in arrs:
-            arrs["e"] = arrs["w_ref"] - arrs["w"]
-        data[_slug(name)] = arrs
-    if len(set(data)) != len(runs):
-        raise ValueError(f"write_comparison: controller names collide after cleaning: {list(runs)}")
+    names: list[str] = []
+    data: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    for group, runs in groups.items():
+        g = "/".join(_slug(p) for p in group.split("/")) if group else ""
+        cleaned = {_slug(name): _columns(name, cols) for name, cols in runs.items()}
+        if len(cleaned) != len(runs):
+            raise ValueError(f"write_comparison: controller names collide after cleaning: {list(runs)}")
+        data[g] = cleaned
+        names += [n for n in cleaned if n not in names]
+    colors = {n: PALETTE[i % len(PALETTE)] for i, n in enumerate(names)}
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream("pmsm-hil-compare", recording_id=uuid.uuid4())
     rec.set_sinks(rr.FileSink(str(out)))
     rec.send_recording_name(title or "controller comparison")
-    present: dict[str, list[str]] = {leaf: [] for leaf, _, _ in SIGNALS}
+    layouts = []
     try:
-        for i, (ctrl, arrs) in enumerate(data.items()):
-            index = index_columns(arrs["k"], arrs["t"])
-            color = PALETTE[i % len(PALETTE)]
-            for leaf, candidates, _title in SIGNALS:
-                col = _pick(arrs, candidates)
-                if col is None:
-                    continue
-                ent = f"/compare/{ctrl}/{leaf}"
-                rec.log(ent, rr.SeriesLines(names=f"{ctrl} [{_UNITS[leaf]}]", colors=[color]), static=True)
-                send_scalars(rec, ent, index, arrs[col])
-                present[leaf].append(ent)
-        ref_src = next((a for a in data.values() if "w_ref" in a), None)
-        if ref_src is not None:
-            _reference(rec, "/compare/reference/speed", "ω_ref [rad/s]", ref_src, "w_ref")
-            present["speed"].insert(0, "/compare/reference/speed")
-        tl_src = next((a for a in data.values() if "T_L" in a), None)
-        if tl_src is not None:
-            _reference(rec, "/compare/reference/T_L", "T_L [N·m]", tl_src, "T_L")
-            present["T_L_hat"].insert(0, "/compare/reference/T_L")
-        rec.send_blueprint(_comparison_blueprint(present))
+        for g, runs in data.items():
+            base = f"/compare/{g}" if g else "/compare"
+            present: dict[str, list[str]] = {leaf: [] for leaf, _, _ in SIGNALS}
+            for ctrl, arrs in runs.items():
+                index = index_columns(arrs["k"], arrs["t"])
+                for leaf, candidates, _title in SIGNALS:
+                    col = _pick(arrs, candidates)
+                    if col is None:
+                        continue
+                    ent = f"{base}/{ctrl}/{leaf}"
+                    rec.log(ent, rr.SeriesLines(names=f"{ctrl} [{_UNITS[leaf]}]", colors=[colors[ctrl]]), static=True)
+                    send_scalars(rec, ent, index, arrs[col])
+                    present[leaf].append(ent)
+            ref_src = next((a for a in runs.values() if "w_ref" in a), None)
+            if ref_src is not None:
+                _reference(rec, f"{base}/reference/speed", "ω_ref [rad/s]", ref_src, "w_ref")
+                present["speed"].insert(0, f"{base}/reference/speed")
+            tl_src = next((a for a in runs.values() if "T_L" in a), None)
+            if tl_src is not None:
+                _reference(rec, f"{base}/reference/T_L", "T_L [N·m]", tl_src, "T_L")
+                present["T_L_hat"].insert(0, f"{base}/reference/T_L")
+            layouts.append((g, _comparison_layout(present, base)))
+        if len(layouts) == 1 and not layouts[0][0]:
+            rows, shares = layouts[0][1]
+            root: rrb.Container = rrb.Vertical(*rows, row_shares=shares)
+        else:
+            root = rrb.Tabs(*[rrb.Vertical(*rows, row_shares=shares, name=g) for g, (rows, shares) in layouts])
+        rec.send_blueprint(rrb.Blueprint(
+            root,
+            rrb.TimePanel(timeline="sim_time", state="collapsed"),
+            rrb.BlueprintPanel(state="collapsed"),
+            rrb.SelectionPanel(state="collapsed"),
+        ))  # fmt: skip
     finally:
         rec.flush(timeout_sec=60.0)
         rec.disconnect()
@@ -114,10 +144,11 @@ def _reference(rec: rr.RecordingStream, ent: str, label: str, arrs: dict[str, np
     send_scalars(rec, ent, index_columns(arrs["k"], arrs["t"]), arrs[col])
 
 
-def _comparison_blueprint(present: dict[str, list[str]]) -> rrb.Blueprint:
+def _comparison_layout(present: dict[str, list[str]], origin: str = "/compare") -> tuple[list, list[int]]:
+    """The plots of one group of runs: speed on top, the other signals two by two; (rows, shares)."""
     titles = {leaf: title for leaf, _, title in SIGNALS}
     views = {leaf: rrb.TimeSeriesView(  # one legend (in the speed plot): colours are per controller
-        name=titles[leaf], origin="/compare", contents=ents,
+        name=titles[leaf], origin=origin, contents=ents,
         plot_legend=rrb.PlotLegend(corner="RightBottom", visible=leaf == "speed"))
         for leaf, ents in present.items() if ents}
     speed = views.pop("speed", None)
@@ -126,9 +157,4 @@ def _comparison_blueprint(present: dict[str, list[str]]) -> rrb.Blueprint:
     for a in range(0, len(rest), 2):
         rows.append(rrb.Horizontal(*rest[a : a + 2]))
     shares = ([2] if speed is not None else []) + [1] * (len(rows) - (1 if speed is not None else 0))
-    return rrb.Blueprint(
-        rrb.Vertical(*rows, row_shares=shares),
-        rrb.TimePanel(timeline="sim_time", state="collapsed"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-    )
+    return rows, shares

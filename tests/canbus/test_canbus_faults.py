@@ -152,3 +152,17 @@ def test_validator_classes_on_a_known_sequence() -> None:
     rtr = can.Message(arbitration_id=cid, is_extended_id=False, is_remote_frame=True)
     assert v.check(rtr) == "unknown_id"
     assert sum(v.counts.values()) == len(seqs) + 4 + 5
+
+
+def test_a_delayed_frame_keeps_the_payload_it_was_sent_with():
+    """Nodes pack every sample into one reused can.Message; a frame held back by the injector
+    must carry the sample it was sent with, not the one packed into the object since."""
+    from canbus import frames
+
+    inj = FaultInjector({"delay_probability": 1.0, "extra_delay_ticks": 2}, seed=1)
+    msg = frames.SPEED_FEEDBACK.new_message()
+    released = []
+    for k in range(6):
+        frames.SPEED_FEEDBACK.struct.pack_into(msg.data, 0, k, 1000 * k, 0)
+        released += [(k, frames.SPEED_FEEDBACK.struct.unpack_from(m.data)[:2]) for m in inj.on_send(msg, k)]
+    assert released == [(k, (k - 2, 1000 * (k - 2))) for k in range(2, 6)]
