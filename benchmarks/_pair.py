@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from emulator.config import load_scenario
-from emulator.floor import run_floor_in_subprocess
-from emulator.orchestrator import RunOptions, run
-from emulator.realtime import pick_rt_cpu
+from emulator.analysis.floor import run_floor_in_subprocess
+from emulator.run.orchestrator import RunOptions, run
+from emulator.run.scenario import load_scenario
+from emulator.runtime.realtime import pick_rt_cpu
 
 
 def floor(seconds: float, cpu: int | None) -> dict[str, Any]:
@@ -42,7 +42,7 @@ def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None,
         body = "while time.monotonic()<end: pass"
     else:
         before, after = (round(x * 1000) for x in duty)
-        body = ("from emulator.realtime import configure_process\n"
+        body = ("from emulator.runtime.realtime import configure_process\n"
                 f"configure_process(cpu={busy_cpu},fifo_priority=70,freeze_gc=False,lock_memory=False)\n"
                 "ns=time.monotonic_ns\nP=100000\nt=ns()//P*P\nstop=int(end*1e9)\n"
                 f"while t<stop:\n t+=P\n d=t-{before}-ns()\n if d>0: time.sleep(d*1e-9)\n"
@@ -57,11 +57,11 @@ def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None,
         hog.wait()
 
 
-def timed_run(scenario: str, seconds: float, *, viz: str = "save", controller_module: str = "firmware_model.node",
+def timed_run(scenario: str, seconds: float, *, viz: str = "save", controller: str = "controller",
               sets: dict[str, Any] | None = None, out: Path = Path("runs/bench")) -> dict[str, Any]:  # fmt: skip
     """One paced run; returns the rates and percentiles the benchmarks print."""
     sc = load_scenario(scenario, {"duration": seconds, **(sets or {})})
-    res = run(sc, RunOptions(viz=viz, out=out, progress=False, controller_module=controller_module))
+    res = run(sc, RunOptions(viz=viz, out=out, progress=False, controller=controller))
     # the run folder (~16 MB/s of recording, copied in from the tmpfs spool at the end) would be
     # written back 30 s later, during the next block or floor: flush it now, so that every block
     # and every floor starts from a clean page cache, as a single run does

@@ -28,7 +28,7 @@ SCENARIOS = ("paper_nodist", "paper_dist")
 
 def float_run(sc) -> float:
     """One scenario in plain floats; returns the final speed (so nothing is optimised away)."""
-    from emulator.drive import current_loop_gains, voltage_limit
+    from emulator.physics.drive import current_loop_gains, voltage_limit
     from firmware_model import make_controller
 
     m, d = sc.motor, sc.drive
@@ -82,7 +82,7 @@ def float_run(sc) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from emulator.config import load_scenario
+    from emulator.run.scenario import load_scenario
     from firmware_model import CONTROLLER_NAMES
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -14,7 +14,7 @@ They differ because this VM's two vCPUs are coupled: the hypervisor preempts one
 ~1.6 ms on a 100 ms grid only while the other is busy (ftrace shows nothing running in the
 guest meanwhile). The duty floor is the machine as the pair sees it; the idle floor is the
 bare minimum. Rates are pooled over the blocks and also given as medians of blocks and floors.
-The plant's CPU is isolated (kernel threads and IRQs moved off it, emulator.isolation) for the
+The plant's CPU is isolated (kernel threads and IRQs moved off it, emulator.runtime.isolation) for the
 whole benchmark, floors included, and put back at the end.
 
 Goal: late commands and overruns each ≤ 2.5× the floor over 60 s with the Rerun recording on.
@@ -27,10 +27,10 @@ import argparse
 import numpy as np
 from _pair import floor, loaded_floor, ratio, timed_run
 
-from emulator.config import RealtimeConfig
-from emulator.isolation import isolate_cpu, restore
-from emulator.realtime import pick_ctrl_cpu, pick_rt_cpu
-from firmware_model.node import POLL_GUARD_NS
+from emulator.run.scenario import RealtimeConfig
+from emulator.runtime.isolation import isolate_cpu, restore
+from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
+from emulator.runtime.serve import POLL_GUARD_NS
 
 FLOOR_KINDS = ("idle", "duty", "hog")
 FLOOR_TEXT = {

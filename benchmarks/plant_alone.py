@@ -20,11 +20,11 @@ def main() -> None:
     args = ap.parse_args()
     cpu = rt_cpu()
     f1 = floor(args.floor_seconds, cpu)
-    r = timed_run("paper_nodist", args.seconds, viz=args.viz, controller_module="emulator.scripted_source")
+    r = timed_run("paper_nodist", args.seconds, viz=args.viz, controller="scripted")
     f2 = floor(args.floor_seconds, cpu)
     fl = 0.5 * (f1["miss_rate"] + f2["miss_rate"])
     timing = json.loads((Path(r["run_dir"]) / "timing.json").read_text())
-    from emulator.timing_stats import format_timing
+    from emulator.analysis.timing_stats import format_timing
 
     print(format_timing(timing["plant"], "plant"))
     print(

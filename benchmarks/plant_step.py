@@ -10,9 +10,9 @@ import argparse
 import statistics
 import time
 
-from emulator import kernel
-from emulator.config import load_scenario
-from emulator.plant import Plant
+from emulator.physics import kernel
+from emulator.physics.plant import Plant
+from emulator.run.scenario import load_scenario
 
 
 def per_tick_us(pl: Plant, ticks: int) -> list[float]:

@@ -14,7 +14,7 @@ import argparse
 
 from _pair import floor, timed_run
 
-from emulator.realtime import pick_ctrl_cpu, pick_rt_cpu
+from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
 
 
 def main() -> None:

@@ -12,6 +12,11 @@ Hot path (raw integers, no scaling, a few hundred ns)::
     SPEED_FEEDBACK.struct.pack_into(buf, 0, seq, w_q16, theta_u16)
     seq, w_q16, theta_u16 = SPEED_FEEDBACK.struct.unpack_from(data)
 
+Meaning, too: the enumerations of states, commands, faults and flags (:class:`NodeState`,
+:class:`RunCommand`, :class:`FaultBit`, :class:`CommandFlag`, :class:`DriveFlag`) are checked at
+import against the DBC's value tables (``VAL_``), names and values, so the code cannot drift from
+the database; ``ENUM_SIGNALS`` says which signal each one describes.
+
 Tools and tests: :func:`decode_message` (SI units, via cantools) and :func:`encode_message`.
 """
 
@@ -33,6 +38,7 @@ __all__ = [
     "CURRENT_FEEDBACK",
     "DATABASE",
     "DBC_PATH",
+    "ENUM_SIGNALS",
     "FRAMES",
     "FRAMES_BY_ID",
     "PLANT_STATUS",
@@ -72,10 +78,10 @@ class NodeState(enum.IntEnum):
     """``State`` of PlantStatus / ControllerStatus and ``DriveState`` of CurrentFeedback."""
 
     INIT = 0
-    READY = 1
+    READY = 1  # waiting for the host's start (and, for the controller, for its first sample)
     RUNNING = 2
-    SAFE = 3  # watchdog
-    FAULT = 4
+    SAFE = 3  # plant: watchdog tripped, iq* = 0; controller: feedback timeout
+    FAULT = 4  # plant: gates off (the watchdog expired in safe, or the host disabled the drive)
     STOPPED = 5
 
 
@@ -299,6 +305,36 @@ _check_scale(SPEED_FEEDBACK, "Angle", ANGLE_SCALE)
 _check_scale(CURRENT_FEEDBACK, "Id", Q11_SCALE)
 _check_scale(CURRENT_FEEDBACK, "Iq", Q11_SCALE)
 _check_scale(CURRENT_COMMAND, "IqRef", Q16_SCALE)
+
+#: The signals each enumeration describes (its members are the DBC value table's names, upper-case).
+ENUM_SIGNALS: dict[type[enum.IntEnum] | type[enum.IntFlag], tuple[tuple[str, str], ...]] = {
+    NodeState: (("PlantStatus", "State"), ("ControllerStatus", "State"), ("CurrentFeedback", "DriveState")),
+    RunCommand: (("RunControl", "Command"),),
+    FaultBit: (("PlantStatus", "Faults"), ("ControllerStatus", "Faults")),
+    CommandFlag: (("CurrentCommand", "Flags"),),
+    DriveFlag: (("CurrentFeedback", "DriveFlags"),),
+}
+
+
+def value_table(frame: str, signal: str) -> dict[int, str]:
+    """The DBC's value table (``VAL_``) of one signal: raw value → name ({} if it has none)."""
+    sig = DATABASE.get_message_by_name(frame).get_signal_by_name(signal)
+    return {int(v): str(n) for v, n in (sig.choices or {}).items()}
+
+
+def _check_enums() -> None:
+    for kind, signals in ENUM_SIGNALS.items():
+        expected = {int(m.value): m.name.lower() for m in kind}
+        for frame, signal in signals:
+            table = value_table(frame, signal)
+            if table != expected:
+                raise DbcLayoutError(
+                    f"{DBC_PATH.name}: the value table of {frame}.{signal} {table} differs from "
+                    f"canbus.frames.{kind.__name__} {expected}"
+                )
+
+
+_check_enums()
 
 
 def seq16(k: int) -> int:

@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from emulator.config import ScenarioError, load_scenario, shipped_scenarios
+from emulator.run.scenario import ScenarioError, load_scenario, shipped_scenarios
 from firmware_model.params import CONTROLLER_NAMES
 
 CONTROLLERS = CONTROLLER_NAMES
@@ -135,7 +135,7 @@ def _gains_spec(value: str) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from emulator.orchestrator import BadInput, RunOptions, run
+    from emulator.run.orchestrator import BadInput, RunOptions, run
 
     sc = load_scenario(args.scenario, _overrides(args))
     logs = tuple(f.strip() for f in args.bus_log.split(",") if f.strip())
@@ -157,7 +157,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from emulator.replay import replay_run
+    from emulator.run.replay import replay_run
 
     return replay_run(args.run_dir)
 
@@ -194,7 +194,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     import time
 
     from emulator.bench import BenchOptions, run_bench
-    from emulator.config import resolve_scenario_path
+    from emulator.run.scenario import resolve_scenario_path
 
     def items(text: str, flag: str) -> list[str]:
         out = [x.strip() for x in text.split(",") if x.strip()]
@@ -231,7 +231,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from emulator.describe import annotated_scenario
+    from emulator.run.describe import annotated_scenario
 
     sc = load_scenario(args.scenario, _overrides(args))
     print(annotated_scenario(sc), end="")

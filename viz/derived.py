@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from viz.entities import ESO_RAW_ALIASES, ESO_TORQUE_ALIASES, Series
+from canbus.frames import NodeState
+from viz.entities import ESO_DISTURBANCE, Series
 
 __all__ = ["BITS_PER_FRAME", "BusRates", "Event", "EventDetector", "Rate", "RowDerived"]
 
-DRIVE_STATES = {0: "init", 1: "ready", 2: "running", 3: "safe (watchdog)", 4: "fault", 5: "stopped"}
+DRIVE_STATES = {m.value: m.name.lower() for m in NodeState}
 BITS_PER_FRAME = 111
 """Classical CAN, 11-bit ID, 8 data bytes: 44 frame bits + 64 data bits + 3 IFS, without stuff bits
 (worst case with stuffing: 135)."""
@@ -65,7 +66,7 @@ class EventDetector:
                 if name == "T_L":
                     out.append(self._event(rows, i, f"load step: T_L {a:.4g} → {b:.4g} N·m", "INFO"))
                 elif name == "drive_state":
-                    level = "ERROR" if int(b) == 4 else "WARN" if int(b) == 3 else "INFO"
+                    level = "ERROR" if int(b) == NodeState.FAULT else "WARN" if int(b) == NodeState.SAFE else "INFO"
                     text = f"drive state: {self._state(a)} → {self._state(b)}"
                     out.append(self._event(rows, i, text, level))
                 elif b > a:
@@ -207,10 +208,9 @@ class RowDerived:
                     return out.astype(np.float64)
                 self.items.append((Series("t_send_us", "/timing/misses/ctrl/deadline_misses",
                                           "deadline misses, u_k after t_(k+1) [cumulative]", "step"), misses))
-        raw = next((c for c in cols if c in ESO_RAW_ALIASES), None)
-        if inertia is not None and raw is not None and not any(c in ix for c in ESO_TORQUE_ALIASES):
-            j_raw, J = ix[raw], float(inertia)
-            self.items.append((Series(raw, "/load/eso", "T̂_L = −J·d̂, ESO (load + friction) [N·m]"),
+        if inertia is not None and ESO_DISTURBANCE in ix:
+            j_raw, J = ix[ESO_DISTURBANCE], float(inertia)
+            self.items.append((Series(ESO_DISTURBANCE, "/load/eso", "T̂_L = −J·d̂, ESO (load + friction) [N·m]"),
                                lambda c: -J * c[j_raw]))
 
     def compute(self, cols: np.ndarray) -> list[tuple[Series, np.ndarray]]:

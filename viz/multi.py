@@ -20,7 +20,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from viz.entities import ESO_TORQUE_ALIASES, Series
+from viz.entities import Series
 from viz.send import index_columns, log_series_style, send_scalars
 
 __all__ = ["SIGNALS", "write_comparison", "write_grouped_comparison"]
@@ -31,7 +31,7 @@ SIGNALS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("iq_ref", ("iq_ref", "iq_cmd"), "Current command iq* [A]"),
     ("i_q", ("i_q", "i_q_meas"), "q-axis current i_q [A]"),
     ("error", ("e",), "Speed error e = ω_ref − ω [rad/s]"),
-    ("T_L_hat", ESO_TORQUE_ALIASES, "Load torque T_L and ESO estimates [N·m]"),
+    ("T_L_hat", ("T_L_hat",), "Load torque T_L and ESO estimates [N·m]"),
     ("u_mag", ("u_mag",), "Voltage |u| [V]"),
 )
 _UNITS = {"speed": "rad/s", "iq_ref": "A", "i_q": "A", "error": "rad/s", "T_L_hat": "N·m", "u_mag": "V"}

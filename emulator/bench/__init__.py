@@ -84,7 +84,7 @@ def run_realtime(cases: list[Case], out: Path, progress: bool) -> list[CaseResul
     from tqdm import tqdm
 
     from emulator.bench.matrix import load_case_scenario, reduce_run
-    from emulator.orchestrator import RunOptions, run
+    from emulator.run.orchestrator import RunOptions, run
 
     runs_dir = out / "runs"
     results = []

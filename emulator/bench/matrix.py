@@ -47,7 +47,7 @@ class CaseResult:
 
 
 def load_case_scenario(case: Case):
-    from emulator.config import load_scenario
+    from emulator.run.scenario import load_scenario
 
     ov: dict[str, Any] = {"controller.name": case.controller, "controller.gains": case.gains_spec}
     if case.duration is not None:
@@ -126,7 +126,7 @@ def flatten(m: dict[str, Any], eff: dict[str, Any], t: np.ndarray, e: np.ndarray
 
 def run_case(case: Case) -> CaseResult:
     """One lockstep run of ``case`` on the loopback bus, reduced to its metrics and figure signals."""
-    from emulator.lockstep import lockstep_signals
+    from emulator.run.lockstep import lockstep_signals
 
     sc = load_case_scenario(case)
     sig = lockstep_signals(sc, interface="loopback")
@@ -134,13 +134,13 @@ def run_case(case: Case) -> CaseResult:
 
 
 def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | None = None) -> CaseResult:
-    from emulator.metrics import compute_metrics
-    from emulator.profiles import load_events
+    from emulator.analysis.metrics import compute_metrics
+    from emulator.run.adapt import load_steps
 
     t = sig["t"]
     wref = np.nan_to_num(sig["w_ref"])
     iq = np.nan_to_num(sig["iq_ref"])
-    loads = load_events(sc.load)
+    loads = load_steps(sc)
     m = compute_metrics(t, wref, sig["w"], iq, load_steps=loads, motor=sc.motor.model_dump(), i_max=sc.drive.i_max)
     e = wref - sig["w"]
     eff = effort_metrics(t, iq, sc.drive.i_max, [lt for lt, _ in loads])

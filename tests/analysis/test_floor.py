@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from emulator.floor import (
+from emulator.analysis.floor import (
     FloorError,
     busy_loop_floor,
     collect_floor,
@@ -34,12 +34,18 @@ def test_in_process_bookkeeping_and_restored_state():
     assert r["lateness_us"]["min"] >= 0 and r["lateness_us"]["n"] == r["ticks"]
     assert r["longest_stall_us"] >= r["lateness_us"]["max"]  # the late tick lies inside a gap
     assert sum(lost for _, lost, _ in r["first_losses"]) <= r["missed_periods"]
+    assert sum(lost for _, lost, _ in r["largest_losses"]) <= r["missed_periods"]
+    sizes = [lost for _, lost, _ in r["largest_losses"]]
+    assert sizes == sorted(sizes, reverse=True) and (not sizes or sizes[0] == r["longest_loss_periods"])
     json.dumps(r, allow_nan=False)
     assert format_floor(r).startswith("floor (0.2 s, CPU ")
 
 
 def test_a_real_100ms_stall_is_seen_as_lost_periods():
-    """SIGSTOP the floor subprocess for 100 ms: ≥ ~1000 periods lost in one event, stall ≥ 100 ms."""
+    """SIGSTOP the floor subprocess for 100 ms: ≥ ~1000 periods lost in one event, stall ≥ 100 ms.
+
+    However many ordinary losses the machine adds (they fill ``first_losses`` first on a noisy
+    one), the stall is the largest loss."""
     proc = start_floor_subprocess(1.2)  # returns once the child is about to spin
     time.sleep(0.3)
     os.kill(proc.pid, signal.SIGSTOP)
@@ -50,7 +56,7 @@ def test_a_real_100ms_stall_is_seen_as_lost_periods():
     assert r["longest_stall_us"] >= 95_000
     assert r["longest_loss_periods"] >= 950 and r["missed_periods"] >= 950
     assert r["lateness_us"]["max"] >= 95_000 and r["ticks_late_over_us"]["10000"] >= 1
-    assert any(lost >= 950 for _, lost, _ in r["first_losses"])
+    assert r["largest_losses"][0][1] >= 950
     assert 12000 <= r["periods"] <= 12000 + r["longest_loss_periods"]
     assert r["miss_rate"] > 0.07  # ≥ 950 of 12000
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from emulator.metrics import RAD_S_TO_RPM, MetricsError, compute_metrics
+from emulator.analysis.metrics import RAD_S_TO_RPM, MetricsError, compute_metrics
 
 MOTOR = {"R": 0.9, "L": 8.5e-3, "psi_f": 0.175, "p": 4, "J": 2.8e-4, "B": 1.5e-4}
 MOTOR_NO_B = {**MOTOR, "B": 0.0}

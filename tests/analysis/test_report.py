@@ -8,9 +8,9 @@ import re
 import numpy as np
 import pytest
 
-from emulator.metrics import RAD_S_TO_RPM, compute_metrics
-from emulator.report import format_console_summary, format_summary_md
-from emulator.timing_stats import timing_stats
+from emulator.analysis.metrics import RAD_S_TO_RPM, compute_metrics
+from emulator.analysis.report import format_console_summary, format_summary_md
+from emulator.analysis.timing_stats import timing_stats
 
 MOTOR = {"R": 0.9, "L": 8.5e-3, "psi_f": 0.175, "p": 4, "J": 2.8e-4, "B": 1.5e-4}
 W = 700 / RAD_S_TO_RPM

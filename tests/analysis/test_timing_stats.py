@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator.timing_stats import (
+from emulator.analysis.timing_stats import (
     TimingStatsError,
-    current_sched_info,
     format_timing,
     longest_miss_run,
     longest_run,
     timing_stats,
 )
+from emulator.runtime.realtime import current_sched_info
 
 LAT = np.array([1, 2, 3, 0.5, 1500, 2, 3, 4, -1, 5], dtype=float)
 EXE = np.array([10, 10, 10, 120, 10, 10, 10, 10, 10, 2000], dtype=float)

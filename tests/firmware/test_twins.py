@@ -31,8 +31,8 @@ SETS = ("paper", "tuned")
 @functools.cache
 def paper_dist_inputs(name: str, gains: str) -> tuple[list[int], ...]:
     """(ω_ref, ω, i_q, iq*) per processed sample of a lockstep paper_dist run, Q16 integers."""
-    from emulator.config import load_scenario
-    from emulator.lockstep import lockstep_signals
+    from emulator.run.lockstep import lockstep_signals
+    from emulator.run.scenario import load_scenario
 
     sig = lockstep_signals(load_scenario("paper_dist", {"controller.name": name, "controller.gains": gains}))
     ok = sig["ctrl_processed"] > 0

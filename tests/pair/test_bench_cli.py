@@ -12,8 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from emulator.config import load_scenario
-from emulator.lockstep import compare_runs, lockstep_signals
+from emulator.run.lockstep import compare_runs, lockstep_signals
+from emulator.run.scenario import load_scenario
 from firmware_model import CONTROLLER_NAMES
 from tests.conftest import cli, run_cli
 

@@ -9,7 +9,7 @@ import math
 import pytest
 import yaml
 
-from emulator.config import load_scenario
+from emulator.run.scenario import load_scenario
 from firmware_model import CONTROLLER_NAMES, gain_set, law_params, write_gains_file
 from tests.conftest import cli, run_cli
 

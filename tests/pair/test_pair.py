@@ -1,5 +1,7 @@
 """The emulator pair as real OS processes over a real python-can bus (unixcan here: no kernel CAN):
-run folder, traffic log decoded with the DBC, lockstep replay bit for bit, dead peers, Ctrl-C."""
+run folder, traffic log decoded with the DBC, RunControl on the bus, lockstep replay bit for bit,
+what each process maps, dead peers, Ctrl-C. What is asserted holds however noisy the machine:
+counts that must balance, bit-exact replays, the watchdog's tick arithmetic; never a timing."""
 
 from __future__ import annotations
 
@@ -18,8 +20,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from emulator.lockstep import compare_runs
-from emulator.replay import COMPARED, replay_signals
+from emulator.run.lockstep import compare_runs
+from emulator.run.replay import COMPARED, replay_signals
 from tests.conftest import REPO, run_cli
 
 RUN_FILES = ("scenario.yaml", "signals.parquet", "metrics.json", "timing.json", "bus.blf", "summary.md")
@@ -50,16 +52,16 @@ def test_run_folder_is_complete(rt_run):
     assert "steady" in timing["plant"]
     assert "late_commands" in timing
     assert "ISE" in out or "ise" in out.lower()
-    # the controller answered (most) samples: the pair really closed the loop
-    assert sum(sig["ctrl_processed"]) > 5000
+    # the controller answered samples, and its own count agrees with the plant's record of them
+    faults = json.loads((run_dir / "faults.json").read_text())
+    assert 0 < sum(sig["ctrl_processed"]) == faults["controller"]["samples"] <= 6000
 
 
 def test_traffic_log_decodes_with_the_dbc(rt_run):
     run_dir, _ = rt_run
     db = cantools.database.load_file(str(REPO / "canbus" / "pmsm_hil.dbc"))
     sig = pq.read_table(run_dir / "signals.parquet", columns=["speed_raw", "iqref_raw"]).to_pydict()
-    speeds, cmds = {}, {}
-    status_frames = 0
+    speeds, cmds, run_control, plant_states = {}, {}, [], []
     with can.LogReader(str(run_dir / "bus.blf")) as reader:
         for msg in reader:
             name = db.get_message_by_frame_id(msg.arbitration_id).name
@@ -69,9 +71,18 @@ def test_traffic_log_decodes_with_the_dbc(rt_run):
             elif name == "CurrentCommand":
                 cmds.setdefault(raw["Seq"], raw["IqRef"])
             elif name == "PlantStatus":
-                status_frames += 1
-    assert len(speeds) >= 5999
-    assert status_frames >= 5  # the plant's 10 Hz heartbeat over 0.6 s is in the log too
+                plant_states.append(str(db.decode_message(msg.arbitration_id, msg.data)["State"]))
+            elif name == "RunControl":
+                assert msg.is_rx  # the plant received it from the host
+                run_control.append(str(db.decode_message(msg.arbitration_id, msg.data)["Command"]))
+    assert len(speeds) == 6000  # every sample (rebuilt bit-exactly from the telemetry)
+    # the plant's heartbeat (10 Hz and on every change of state: all of them), its last one says
+    # stopped; the host started and stopped the run over the bus
+    faults = json.loads((run_dir / "faults.json").read_text())
+    assert len(plant_states) == faults["plant"]["tx_status_frames"] >= 6
+    assert plant_states[0] == "running" and plant_states[-1] == "stopped"
+    assert run_control[0] == "start" and run_control[-1] == "stop"
+    assert set(run_control) <= {"start", "enable", "stop"}
     for k in (0, 100, 2500, 5999):
         assert speeds[k] == sig["speed_raw"][k]
     answered = [k for k in range(1, 6000) if not np.isnan(sig["iqref_raw"][k])]
@@ -121,14 +132,21 @@ def _child_pids(parent: int) -> list[int]:
     return [int(x) for x in out]
 
 
+def _node_pid(parent: int, kind: str) -> int:
+    """The pid of the orchestrator's node process of ``kind`` (plant, controller)."""
+    for pid in _child_pids(parent):
+        argv = Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+        if "emulator.run.node_process" in argv and kind in argv:
+            return pid
+    raise AssertionError(f"no {kind} process")
+
+
 def test_killing_the_controller_trips_the_watchdog(tmp_path):
     p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3", "--viz", "off", "--channel", channel(),
                         "--interface", "unixcan")  # fmt: skip
     run_dir = _wait_running(out_dir)
     time.sleep(1.0)  # the run is under way
-    ctrl = [pid for pid in _child_pids(p.pid) if "firmware_model.node" in Path(f"/proc/{pid}/cmdline").read_text()]
-    assert ctrl
-    os.kill(ctrl[0], signal.SIGKILL)
+    os.kill(_node_pid(p.pid, "controller"), signal.SIGKILL)
     _stdout, stderr = p.communicate(timeout=60)
     assert p.returncode == 3, stderr
     assert "controller process died" in stderr
@@ -181,12 +199,11 @@ def test_ctrl_c_stops_everything_and_keeps_what_was_measured(tmp_path):
 
 def test_injected_faults_are_counted_and_never_crash(tmp_path):
     """Drops, delays, corrupt frames (bad counter, wrong DLC, unknown ID) and a 5 ms controller stall:
-    the run completes, every injected fault is counted, the plant detects the malformed ones."""
+    the run completes, every injected fault is counted, the plant detects the malformed ones, and
+    lockstep replays the run bit for bit (the injector decides from (seed, frame, k) alone)."""
     rc, out, run_dir = run_cli(
         tmp_path, "paper_dist", "--duration", "0.6", "--viz", "off", "--interface", "unixcan", "--channel", channel(),
-        "--set", "faults.drop_probability=0.01", "--set", "faults.corrupt_probability=0.01",
-        "--set", "faults.extra_delay_ticks=2", "--set", "faults.delay_probability=0.01",
-        "--set", "faults.controller_stall={at_s: 0.3, duration_ms: 5}",
+        *FAULTS, "--set", "faults.controller_stall={at_s: 0.3, duration_ms: 5}",
     )  # fmt: skip
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
@@ -196,28 +213,50 @@ def test_injected_faults_are_counted_and_never_crash(tmp_path):
     assert faults["plant"]["rx_bad"] > 0, faults["plant"]  # malformed commands seen and refused, not applied
     ev = [e["text"] for e in faults["controller"]["events"]]
     assert any("stall" in t for t in ev), ev
-    sig = pq.read_table(run_dir / "signals.parquet", columns=["late", "k", "w"]).to_pydict()
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["late", "k"]).to_pydict()
     assert len(sig["k"]) == 6000
-    assert sum(sig["late"]) > 50, out  # the stall (50 ticks) alone holds stale commands
-    assert abs(sig["w"][-1] - 73.3) < 2.0, (sig["w"][-20:], out)  # and the loop still holds the speed
+    assert sum(sig["late"]) >= 50, out  # the stall (50 ticks) alone holds stale commands
+    recorded, replayed = replay_signals(run_dir)
+    assert compare_runs(recorded, replayed, COMPARED) == {c: 0 for c in COMPARED}
+
+
+FAULTS = ("--set", "faults.drop_probability=0.01", "--set", "faults.corrupt_probability=0.01",
+          "--set", "faults.extra_delay_ticks=2", "--set", "faults.delay_probability=0.01")  # fmt: skip
+
+
+def test_the_loop_holds_the_speed_through_the_injected_bus_faults(tmp_path):
+    """Drops, delays and corruptions that a receiver refuses (wrong DLC, unknown ID) in lockstep,
+    where nothing else disturbs the loop: it still holds 700 r/min under the load. (A corrupt
+    counter that jumps makes the controller skip samples: that trips the watchdog, as above.)"""
+    rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--lockstep", "--viz", "off", "--duration", "0.6", *FAULTS,
+                               "--set", "faults.corrupt_kinds=[wrong_dlc, unknown_id]")  # fmt: skip
+    assert rc == 0, out
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["late", "w", "drive_state"]).to_pydict()
+    assert 0 < sum(sig["late"]) < 6000 * 0.10  # ~1 % each of drops, delays, corruptions, both ways
+    assert set(sig["drive_state"]) == {2}  # never long enough without a command to trip the watchdog
+    assert max(abs(w - 73.3) for w in sig["w"][3000:]) < 2.0  # from 0.3 s on, under 1.2 N·m
 
 
 def test_a_controller_behind_at_the_end_accounts_for_every_frame_the_plant_sent(tmp_path):
     """The controller hangs 400 ms from 30 ms before the end: the run stops while it is behind
-    (the orchestrator sets stop 25-40 ms after the plant's last tick; it kills a child after 1 s).
-    Conservation on the bus: every frame the plant sent was received by the controller, left in
-    its queue when the run stopped, or refused by the full queue (counted as dropped by the plant)."""
+    (the host sends Stop once the plant says it has finished, again every 100 ms; it kills a
+    child after 1 s). Conservation on the bus: every frame the plant sent in the run was received by
+    the controller, left in its queue when it stopped, or refused by a full queue (counted as
+    dropped by the plant; a status frame lost on the way to the host shows as a gap in its Counter)."""
     rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.3", "--viz", "off", "--interface", "unixcan",
                                "--channel", channel(), "--set", "faults.controller_stall={at_s: 0.27, duration_ms: 400}")  # fmt: skip
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
-    cols = ["k", "ctrl_processed", "tx_0x110", "tx_0x120", "tx_0x701"]
-    sig = pq.read_table(run_dir / "signals.parquet", columns=cols).to_pydict()
-    sent = sum(int(sig[c][-1]) for c in cols[2:])  # the plant's cumulative transmissions per CAN ID
-    assert sent == 2 * 3000 + 3  # two feedback frames per tick, PlantStatus at 10 Hz
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["k", "ctrl_processed", "tx_0x110", "tx_0x120"]).to_pydict()
     ctrl, plant = faults["controller"], faults["plant"]
-    assert ctrl["rx_left_at_stop"] > 0 and plant["tx_dropped"] > 0  # it was behind, its queue full
-    assert ctrl["rx_frames"] + ctrl["rx_left_at_stop"] + plant["tx_dropped"] == sent
+    assert int(sig["tx_0x110"][-1]) == int(sig["tx_0x120"][-1]) == 3000  # two feedback frames per tick
+    sent = 2 * 3000 + plant["tx_status_frames"]  # and PlantStatus, 10 Hz, on changes, and the last one
+    plant_ids = ("0x110", "0x120", "0x701")
+    received = sum(ctrl["rx_frames_by_id"].get(i, 0) for i in plant_ids)
+    left = sum(ctrl["rx_left_at_stop_by_id"].get(i, 0) for i in plant_ids)
+    lost_to_host = faults["host"]["heartbeats"]["plant"]["missed"]
+    assert plant["tx_dropped"] > 0  # it was behind, its queue full
+    assert received + left + plant["tx_dropped"] - lost_to_host == sent
     assert sum(sig["ctrl_processed"]) == ctrl["samples"] < 3000 - 200  # the stalled samples stay unanswered
 
 
@@ -226,13 +265,11 @@ def test_killing_the_plant_stops_the_controller_cleanly(tmp_path):
                         "--interface", "unixcan")  # fmt: skip
     run_dir = _wait_running(out_dir)
     time.sleep(0.5)
-    plant = [pid for pid in _child_pids(p.pid) if "emulator.plant_node" in Path(f"/proc/{pid}/cmdline").read_text()]
-    os.kill(plant[0], signal.SIGKILL)
+    os.kill(_node_pid(p.pid, "plant"), signal.SIGKILL)
     _stdout, stderr = p.communicate(timeout=60)
     assert p.returncode == 3 and "plant process died" in stderr
     faults = json.loads((run_dir / "faults.json").read_text())
-    assert faults["exit_codes"]["controller"] in (0, 4)  # noticed the silence and left on its own
-    assert "plant lost" in (run_dir / "controller.log").read_text() or faults["exit_codes"]["controller"] == 0
+    assert faults["exit_codes"]["controller"] == 0  # the host's Stop over the bus: it left on its own
     for f in RUN_FILES:
         assert (run_dir / f).exists(), f
     assert 1000 < pq.read_metadata(run_dir / "signals.parquet").num_rows < 50000

@@ -86,8 +86,8 @@ def test_recording_after_ctrl_c(tmp_path):
 
 
 def test_a_recording_too_big_for_the_tmpfs_is_written_straight_to_the_run_folder():
-    from emulator.config import load_scenario
-    from emulator.orchestrator import RECORDING_BYTES_PER_TICK, SPOOL_DIR, SPOOL_SHARE, recording_spool
+    from emulator.run.orchestrator import RECORDING_BYTES_PER_TICK, SPOOL_DIR, SPOOL_SHARE, recording_spool
+    from emulator.run.scenario import load_scenario
 
     st = os.statvfs(SPOOL_DIR)
     budget = SPOOL_SHARE * st.f_bavail * st.f_frsize

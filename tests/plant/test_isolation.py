@@ -1,4 +1,4 @@
-"""Moving the kernel's movable work off the plant's CPU for a run (emulator.isolation), read back
+"""Moving the kernel's movable work off the plant's CPU for a run (emulator.runtime.isolation), read back
 from /proc and /sys independently, and put back afterwards — after a Ctrl-C too."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from emulator import isolation as iso_mod
+from emulator.runtime import isolation as iso_mod
 from tests.pair.test_pair import _start, _wait_running, channel
 
 CPUS = sorted(os.sched_getaffinity(0))
@@ -112,7 +112,7 @@ def test_isolation_moves_every_movable_kernel_thread_and_irq_and_restores_them()
 def test_without_privilege_nothing_moves_and_the_refusals_are_counted(tmp_path):
     code = (
         "import json, os\n"
-        "from emulator.isolation import isolate_cpu\n"
+        "from emulator.runtime.isolation import isolate_cpu\n"
         "os.setgid(65534); os.setuid(65534)\n"
         f"iso = isolate_cpu({CPUS[-1]}, {CPUS[:-1]})\n"
         "print(json.dumps(iso.report()))\n"

@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from emulator import kernel
-from emulator.config import Scenario
-from emulator.drive import voltage_limit
-from emulator.plant import Plant
+from emulator.physics import kernel
+from emulator.physics.drive import voltage_limit
+from emulator.physics.plant import Plant
+from emulator.run.adapt import plant_params
+from emulator.run.scenario import Scenario
 
 KT = 1.5 * 4 * 0.175  # N·m/A with the paper's motor
 
@@ -22,6 +23,11 @@ def scenario(**over):
     data = {"duration": 1.0, "reference": {"steps": [{"t": 0.0, "rpm": 700}]}}
     data.update(over)
     return Scenario.model_validate(data)
+
+
+def plant(sc: Scenario, **kw) -> Plant:
+    """The plant of a scenario, as the plant node builds it."""
+    return Plant(plant_params(sc), **kw)
 
 
 def run_const_iq(pl: Plant, iq: float, n: int) -> np.ndarray:
@@ -38,7 +44,7 @@ def test_steady_state_current_holds_load_torque():
     """A speed PI (in the test) holds 73.3 rad/s under 1.2 N·m: i_q = (T_L + Bω)/Kt; with B = 0, T_L/Kt."""
     for B in (1.5e-4, 0.0):
         sc = scenario(motor={"B": B}, load={"steps": [{"t": 0.0, "torque": 1.2}]}, duration=0.6)
-        pl = Plant(sc)
+        pl = plant(sc)
         w_ref, kp, ki, integ = 73.3, 0.5, 40.0, 0.0
         for k in range(sc.n_ticks):
             e = w_ref - pl.state[2]
@@ -53,7 +59,7 @@ def test_steady_state_current_holds_load_torque():
 def test_free_acceleration_matches_analytic_solution():
     """At constant i_q = I: ω(t) = ω∞ + (ω(t1) − ω∞)·e^(−(B/J)(t − t1)), ω∞ = Kt·I/B (after the current settles)."""
     sc = scenario(duration=0.06)
-    pl = Plant(sc)
+    pl = plant(sc)
     I = 0.5  # 1875 rad/s²: stays far below the voltage limit
     x = run_const_iq(pl, I, sc.n_ticks)
     t = np.arange(sc.n_ticks + 1) * sc.control_period
@@ -74,7 +80,7 @@ def test_free_acceleration_matches_analytic_solution():
 
 def test_speed_saturates_at_back_emf_limit():
     sc = scenario(duration=0.5)
-    pl = Plant(sc)
+    pl = plant(sc)
     x = run_const_iq(pl, 10.0, sc.n_ticks)
     w_top = voltage_limit(sc.drive) / (sc.motor.p * sc.motor.psi_f)  # 247.4 rad/s
     assert w_top == pytest.approx(247.4, abs=0.1)
@@ -87,7 +93,7 @@ def test_speed_saturates_at_back_emf_limit():
 
 def test_rk4_10us_and_1us_agree():
     sc = scenario(duration=0.2, load={"steps": [{"t": 0.1, "torque": 1.2}]})
-    a, b = Plant(sc), Plant(sc)
+    a, b = plant(sc), plant(sc)
     b.set_substeps(100)  # 1 µs
     for k in range(sc.n_ticks):
         iq = 3.0 * math.sin(2 * math.pi * 20 * k * sc.control_period) + 1.5
@@ -100,7 +106,7 @@ def test_rk4_10us_and_1us_agree():
 def test_current_loop_step_matches_design_bandwidth():
     """Locked rotor (huge J): i_q(t_k) = i*(1 − e^(−ω_bw t_k)) at the samples, ω_bw = 2π·1 kHz."""
     sc = scenario(motor={"J": 100.0}, duration=0.01)
-    pl = Plant(sc)
+    pl = plant(sc)
     x = run_const_iq(pl, 1.0, 30)
     t = np.arange(31) * sc.control_period
     w_bw = 2 * math.pi * 1000.0
@@ -116,7 +122,7 @@ def test_current_loop_step_matches_design_bandwidth():
 def test_power_balance():
     """∫1.5·u·i dt = ∫1.5·R·i² dt + Δ(0.75·L·i²) + ∫ω·T_e dt, and ∫ω·T_e dt = ΔE_kin + ∫(Bω² + T_L·ω) dt."""
     sc = scenario(duration=0.05, load={"steps": [{"t": 0.0, "torque": 0.5}]})
-    pl = Plant(sc)
+    pl = plant(sc)
     pl.set_substeps(1)
     pl.Ts_fine = h = 1e-5
     pl.P[kernel.P_H] = h
@@ -148,7 +154,7 @@ def test_power_balance():
 
 def test_compiled_kernel_equals_interpreted():
     sc = scenario(duration=0.02, load={"coulomb": 0.05, "steps": [{"t": 0.01, "torque": 0.3}]})
-    a, b = Plant(sc), Plant(sc, compiled=False)
+    a, b = plant(sc), plant(sc, compiled=False)
     for k in range(200):
         iq = 12.0 if k > 150 else 5.0  # beyond ±i_max at the end: the clamp flag too
         fa, fb = a.advance(k, iq), b.advance(k, iq)
@@ -163,7 +169,7 @@ def test_tick_telemetry_is_the_state_sample_and_voltages_of_that_tick():
     """phys after advance(k) holds x_k (before the step), y_k as decoded from its raw integers,
     and the voltages the drive held over the tick; the flags say whether the command was clamped."""
     sc = scenario(duration=0.02)
-    pl = Plant(sc)
+    pl = plant(sc)
     col = {c: i for i, c in enumerate(kernel.PHYS_COLUMNS)}
     for k in range(120):
         i_d, i_q, w, th = pl.state
@@ -180,7 +186,7 @@ def test_tick_telemetry_is_the_state_sample_and_voltages_of_that_tick():
 def test_disabled_drive_lets_the_rotor_coast():
     """Gates off: no current, the rotor decelerates by B and T_L only (analytic exponential)."""
     sc = scenario(duration=0.2)
-    pl = Plant(sc)
+    pl = plant(sc)
     run_const_iq(pl, 5.0, 200)
     w0 = pl.state[2]
     for k in range(200, 1200):

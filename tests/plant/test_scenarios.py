@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from emulator.config import ScenarioError, load_scenario, parse_scenario, voltage_limited_top_speed
+from emulator.run.scenario import ScenarioError, load_scenario, parse_scenario, voltage_limited_top_speed
 from tests.conftest import cli
 
 

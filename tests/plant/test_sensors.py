@@ -7,8 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from emulator.config import SensorConfig
-from emulator.sensors import Sensors
+from emulator.physics.sensors import Sensors
+from emulator.run.adapt import plant_params
+from emulator.run.scenario import Scenario
+
+
+def sensor_params(**cfg):
+    """The sensors of a scenario, quantised to the DBC's scales (as the plant gets them)."""
+    return plant_params(Scenario.model_validate({"sensors": cfg})).sensors
 
 
 @pytest.mark.parametrize("cfg", [
@@ -18,8 +24,8 @@ from emulator.sensors import Sensors
 ])  # fmt: skip
 def test_compiled_sensors_equal_the_python_reference(cfg):
     n = 3000
-    a = Sensors(SensorConfig(**cfg), n, 1e-4)
-    b = Sensors(SensorConfig(**cfg), n, 1e-4)
+    a = Sensors(sensor_params(**cfg), n, 1e-4)
+    b = Sensors(sensor_params(**cfg), n, 1e-4)
     rng = np.random.default_rng(0)
     theta = 0.0
     for k in range(n):
@@ -33,11 +39,11 @@ def test_compiled_sensors_equal_the_python_reference(cfg):
 
 
 def test_quantisation_to_frame_lsb():
-    s = Sensors(SensorConfig(), 10, 1e-4)
+    s = Sensors(sensor_params(), 10, 1e-4)
     speed, angle, i_d, i_q = s.sample_compiled(0, np.array([1.0, -2.5, 73.3, math.pi]))
     assert speed == round(73.3 * 65536)
     assert angle == 32768  # π rad = half a revolution of 65536 counts
     assert (i_d, i_q) == (2048, -5120)
-    coarse = Sensors(SensorConfig(encoder_bits=10), 10, 1e-4)
+    coarse = Sensors(sensor_params(encoder_bits=10), 10, 1e-4)
     _, angle, _, _ = coarse.sample_compiled(0, np.array([0.0, 0.0, 0.0, 1.0]))
     assert angle % 64 == 0 and angle == int(1.0 / (2 * math.pi) * 1024) * 64

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-# The plant ring columns of docs/interfaces.md, then the two the plant node adds (emulator/plant_node.py).
+# Plant ring columns (viz/signals.py declares them all), a subset in another order, then two more.
 INTERFACE_PLANT_COLUMNS = [
     "k", "t", "w", "theta", "i_d", "i_q", "iq_cmd", "u_d", "u_q", "u_mag", "u_limit", "T_L", "T_e",
     "w_meas", "i_d_meas", "i_q_meas", "speed_raw", "angle_raw", "id_raw", "iq_raw", "cmd_seq", "late",
@@ -96,7 +96,7 @@ def expected_events(n: int) -> list[tuple[int, str]]:
             ev.append((k, f"load step: T_L {prev:.4g} → {tl:.4g} N·m"))
         prev = tl
     if n > WATCHDOG_K:
-        ev.append((WATCHDOG_K, "drive state: 2 running → 3 safe (watchdog)"))
+        ev.append((WATCHDOG_K, "drive state: 2 running → 3 safe"))
     ev += [(k, f"fault injected (total {k // FAULT_EVERY})") for k in range(FAULT_EVERY, n, FAULT_EVERY)]
     return sorted(ev)
 

@@ -10,29 +10,38 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from viz.derived import BITS_PER_FRAME, BusRates, EventDetector, RowDerived
-from viz.entities import PLANT, map_columns, ring_role
+from viz.entities import map_columns, ring_role
+from viz.signals import CONTROLLER_SIGNALS, PLANT_SIGNALS, signal
 
 N = 20000
 PLANT_ROWS = synth.expected("plant", N)
 
 
 def test_every_interface_plant_column_has_a_known_entity() -> None:
-    assert set(synth.INTERFACE_PLANT_COLUMNS) - {"k", "t"} <= set(PLANT)
+    assert set(synth.INTERFACE_PLANT_COLUMNS) <= {s.name for s in PLANT_SIGNALS}
     series = map_columns("plant", synth.PLANT_COLUMNS)
     assert not any(s.path.startswith("/controller/") for s in series)
     assert all("[" in s.label and "]" in s.label for s in series)  # a unit (or count) in every name
 
 
-def test_the_real_rings_columns_are_all_known() -> None:
-    """The columns emulator/ and firmware_model/ really write: none falls back to /controller/<name>."""
-    from emulator.plant_node import PLANT_COLUMNS
-    from firmware_model.node import BASE_COLUMNS, TAIL_COLUMNS
+def test_the_real_rings_columns_are_all_declared_once() -> None:
+    """The columns the nodes really write are the declared ones: none falls back to /controller/<name>,
+    and every entity path is declared once."""
+    from emulator.nodes.plant import PlantNode
+    from emulator.physics.kernel import PHYS_COLUMNS
     from firmware_model.qformats import TELEMETRY_FIELDS
+    from viz.signals import controller_columns
 
+    ctrl_cols = controller_columns(TELEMETRY_FIELDS)
+    assert [s.name for s in CONTROLLER_SIGNALS] == ctrl_cols
+    assert PlantNode.columns == [s.name for s in PLANT_SIGNALS]
+    assert " ".join(PHYS_COLUMNS) in " ".join(PlantNode.columns)  # the kernel's block, in its order
     taken: set[str] = set()
-    for role, cols in (("plant", PLANT_COLUMNS), ("ctrl", [*BASE_COLUMNS, *TELEMETRY_FIELDS, *TAIL_COLUMNS])):
+    for role, cols in (("plant", PlantNode.columns), ("ctrl", ctrl_cols)):
         for s in map_columns(role, cols, taken, torque_from_eso=True):
-            assert s.label != s.column, f"{role} column {s.column!r} has no entry in viz/entities.py"
+            decl = signal(role, s.column)
+            assert decl is not None and s.path == decl.path, f"{role} column {s.column!r} is not declared"
+            assert s.label == decl.legend and f"[{decl.note or decl.unit}]" in s.label
 
 
 def test_two_rings_never_share_a_path_and_unknown_columns_go_to_controller() -> None:
@@ -50,8 +59,6 @@ def test_two_rings_never_share_a_path_and_unknown_columns_go_to_controller() -> 
     assert by_col["eso_d"] == "/load/eso_raw"  # raw ESO estimate: no N·m estimate and no inertia
     converted = {s.column: s.path for s in map_columns("ctrl", synth.CTRL_COLUMNS, torque_from_eso=True)}
     assert converted["eso_d"] == "/load/raw/eso_d"
-    with_torque = {s.column: s.path for s in map_columns("ctrl", [*synth.CTRL_COLUMNS, "TL_hat"])}
-    assert with_torque["TL_hat"] == "/load/eso" and with_torque["eso_d"] == "/load/raw/eso_d"
     assert ring_role("whatever", synth.CTRL_COLUMNS) == "ctrl"
     assert ring_role("whatever", synth.PLANT_COLUMNS) == "plant"
 

@@ -22,7 +22,7 @@ def _runs(n: int = 2000) -> dict[str, dict[str, np.ndarray]]:
         w = 73.3 * (1 - np.exp(-t / (0.003 * (i + 1))))
         out[c] = {"t": t, "w_ref": np.full(n, 73.3), "w": w, "iq_ref": np.sin(t * (i + 1) * 100),
                   "i_q": np.cos(t * (i + 1)), "T_L": np.where(t > 0.1, 1.5, 0.0)}
-    out["adaptive"]["TL_hat"] = np.where(t > 0.11, 1.4, 0.0)
+    out["adaptive"]["T_L_hat"] = np.where(t > 0.11, 1.4, 0.0)
     return out
 
 
@@ -39,7 +39,7 @@ def test_comparison_holds_every_controller_under_its_own_path(tmp_path: Path) ->
             np.testing.assert_array_equal(vals, runs[c][col])
         # e is derived as w_ref - w when the run has no e column
         np.testing.assert_allclose(scal[f"/compare/{slug}/error"][1], 73.3 - runs[c]["w"], rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(scal["/compare/adaptive/T_L_hat"][1], runs["adaptive"]["TL_hat"])
+    np.testing.assert_array_equal(scal["/compare/adaptive/T_L_hat"][1], runs["adaptive"]["T_L_hat"])
     assert "/compare/conventional/T_L_hat" not in scal
     np.testing.assert_array_equal(scal["/compare/reference/speed"][1], np.full(n, 73.3))
     np.testing.assert_array_equal(scal["/compare/reference/T_L"][1], runs["conventional"]["T_L"])

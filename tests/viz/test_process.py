@@ -147,7 +147,7 @@ def test_save_mode_records_every_row(new_ring_name, tmp_path: Path) -> None:
     np.testing.assert_array_equal(st_ticks, np.rint(np.arange(n) * synth.TS * 1e9).astype(np.int64))
     ticks, texts, levels = read_texts(rrd)["/events"]
     assert list(zip(ticks.tolist(), texts, strict=True)) == synth.expected_events(n)
-    assert levels[texts.index("drive state: 2 running → 3 safe (watchdog)")] == "WARN"
+    assert levels[texts.index("drive state: 2 running → 3 safe")] == "WARN"
     labels = read_labels(rrd)
     units = (("/speed/measured", "[rad/s]"), ("/currents/iq_ref", "[A]"), ("/voltages/u_mag", "[V]"),
              ("/load/T_L", "[N·m]"), ("/timing/plant/lateness_us", "[µs]"))

@@ -1,0 +1,184 @@
+"""The benchmark's runs: every controller × gain set × scenario, each one lockstep run (or a real
+pair with ``realtime``) reduced to its metrics, spread over worker processes.
+
+One case = one run of the same node code and codecs as ``pmsm-hil run --lockstep``, stepped over
+the in-process ``loopback`` bus (bit for bit the same signals, a test says so). Its result holds
+every metric (SI and r/min) and the signals the figures draw.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+RPM = 60.0 / (2.0 * math.pi)
+FIGURE_COLUMNS = ("t", "w", "w_ref", "iq_ref", "T_L", "e")
+STEADY_WINDOW_S = 0.05  # the steady-state windows: the last 50 ms before each load step and of the run
+
+
+@dataclass(frozen=True)
+class Case:
+    controller: str
+    gains: str  # the label: a set name, or a gains file's stem
+    gains_spec: str  # what resolves it: a set name or a file's absolute path
+    scenario: str  # a shipped scenario's name or a file's path
+    duration: float | None = None
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario_name}/{self.gains}/{self.controller}"
+
+    @property
+    def scenario_name(self) -> str:
+        return os.path.splitext(os.path.basename(self.scenario))[0]
+
+
+@dataclass
+class CaseResult:
+    case: Case
+    metrics: dict[str, Any]  # flat: name → number or None (results.json row)
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    timing: dict[str, Any] = field(default_factory=dict)  # with realtime only
+
+
+def load_case_scenario(case: Case):
+    from emulator.run.scenario import load_scenario
+
+    ov: dict[str, Any] = {"controller.name": case.controller, "controller.gains": case.gains_spec}
+    if case.duration is not None:
+        ov["duration"] = case.duration
+    return load_scenario(case.scenario, ov)
+
+
+def _v(x: Any) -> float | None:
+    x = x.get("value") if isinstance(x, dict) else x
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+def effort_metrics(t: np.ndarray, iq: np.ndarray, i_max: float, load_times: list[float]) -> dict[str, float | None]:
+    """Control effort and chattering of iq* [A]: peak, RMS, total variation, the share of samples
+    at the ±Imax limit, and the steady-state ripple (peak-to-peak in the last 50 ms before each
+    load step and of the run; the largest)."""
+    iq = np.nan_to_num(np.asarray(iq, dtype=np.float64))
+    at_limit = np.abs(iq) >= i_max * (1.0 - 1e-9)
+    ripple = 0.0
+    for end in [*load_times, float(t[-1]) + 1e-12]:
+        sel = (t >= end - STEADY_WINDOW_S) & (t < end)
+        if sel.sum() > 1:
+            ripple = max(ripple, float(iq[sel].max() - iq[sel].min()))
+    return {
+        "iq_peak_A": float(np.max(np.abs(iq))) if len(iq) else None,
+        "iq_rms_A": float(np.sqrt(np.mean(iq * iq))) if len(iq) else None,
+        "iq_tv_A": float(np.sum(np.abs(np.diff(iq)))),
+        "iq_ripple_pp_A": ripple,
+        "iq_at_limit_share": float(at_limit.mean()) if len(iq) else None,
+    }
+
+
+def settling_whole_run(t: np.ndarray, e: np.ndarray, band: float, t_step: float) -> float | None:
+    """Time after the step at which |e| last leaves the ±2 % band over the whole run (None: still
+    outside at the end): what the paper's text quotes for the disturbed case."""
+    outside = np.abs(e) > band
+    if not len(t) or outside[-1]:
+        return None
+    idx = np.nonzero(outside)[0]
+    if not len(idx):
+        return 0.0
+    return float(t[idx[-1] + 1] - t_step) if idx[-1] + 1 < len(t) else None
+
+
+def flatten(m: dict[str, Any], eff: dict[str, Any], t: np.ndarray, e: np.ndarray) -> dict[str, Any]:
+    """The metrics dict of one run as one flat row: every index in r/min and rad/s with its bound."""
+    row: dict[str, Any] = {}
+    for win in ("tracking", "full_run"):
+        for idx in ("ISE", "IAE", "ITSE", "ITAE"):
+            for unit in ("rpm", "rad_s"):
+                q = m[win][f"{idx}_{unit}"]
+                row[f"{win}.{idx}_{unit}"] = _v(q)
+                row[f"{win}.{idx}_{unit}.bound"] = _v(q.get("bound"))
+    tr = m["tracking"]
+    for k in ("rise_time", "settling_time"):
+        row[f"{k}_s"] = _v(tr[k])
+        row[f"{k}_s.bound"] = _v(tr[k].get("bound"))
+    row["overshoot_pct"] = _v(tr["overshoot"])
+    step = m["step"]
+    band = _v(step["band_rad_s"]) or 0.0
+    row["settling_whole_run_s"] = settling_whole_run(t, e, band, _v(step["t_step"]) or 0.0)
+    row["ess_rpm"] = _v(m["full_run"]["steady_state_error_rpm"])
+    row["ess_rad_s"] = _v(m["full_run"]["steady_state_error_rad_s"])
+    for j, ls in enumerate(m.get("load_steps") or []):
+        if "dip_rpm" not in ls:  # a load step after the end of the run
+            continue
+        p = f"load_step{j + 1}"
+        row[f"{p}.t_s"] = _v(ls["t"])
+        row[f"{p}.torque_Nm"] = _v(ls["torque"])
+        row[f"{p}.dip_rpm"] = _v(ls["dip_rpm"])
+        row[f"{p}.dip_rad_s"] = _v(ls["dip_rad_s"])
+        row[f"{p}.recovery_s"] = _v(ls["recovery_time"])
+    row.update(eff)
+    return row
+
+
+def run_case(case: Case) -> CaseResult:
+    """One lockstep run of ``case`` on the loopback bus, reduced to its metrics and figure signals."""
+    from emulator.run.lockstep import lockstep_signals
+
+    sc = load_case_scenario(case)
+    sig = lockstep_signals(sc, interface="loopback")
+    return reduce_run(case, sc, sig)
+
+
+def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | None = None) -> CaseResult:
+    from emulator.analysis.metrics import compute_metrics
+    from emulator.run.adapt import load_steps
+
+    t = sig["t"]
+    wref = np.nan_to_num(sig["w_ref"])
+    iq = np.nan_to_num(sig["iq_ref"])
+    loads = load_steps(sc)
+    m = compute_metrics(t, wref, sig["w"], iq, load_steps=loads, motor=sc.motor.model_dump(), i_max=sc.drive.i_max)
+    e = wref - sig["w"]
+    eff = effort_metrics(t, iq, sc.drive.i_max, [lt for lt, _ in loads])
+    row = flatten(m, eff, t, e)
+    row["saturations"] = int(np.nanmax(sig["ctrl_sat_count"])) if len(t) else 0
+    row["samples"] = int(len(t))
+    from firmware_model import PAPER_NAMES
+
+    meta = {
+        "controller": case.controller,
+        "law": PAPER_NAMES[case.controller],
+        "gains": case.gains,
+        "scenario": case.scenario_name,
+        "duration_s": float(sc.duration),
+    }
+    signals = {c: np.asarray(sig[c], dtype=np.float64) for c in FIGURE_COLUMNS if c in sig}
+    if "e" not in signals:
+        signals["e"] = e
+    return CaseResult(case=case, metrics={**meta, **row}, signals=signals, timing=timing or {})
+
+
+def run_cases(cases: list[Case], workers: int, progress: bool = True) -> list[CaseResult]:
+    """Every case, on ``workers`` processes (1: in this process), in the cases' order."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(cases), desc="bench", unit="run", disable=not progress, leave=False)
+    results: dict[int, CaseResult] = {}
+    try:
+        if workers <= 1:
+            for i, c in enumerate(cases):
+                results[i] = run_case(c)
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = {pool.submit(run_case, c): i for i, c in enumerate(cases)}
+                for f in as_completed(futures):
+                    results[futures[f]] = f.result()
+                    bar.update()
+    finally:
+        bar.close()
+    return [results[i] for i in range(len(cases))]

@@ -1,0 +1,460 @@
+"""`pmsm-hil run`: start the plant, the controller and the viz as OS processes and collect the run.
+
+The orchestrator is the run's host. It owns every shared-memory block (the rings, the start time,
+the plant's bus trace), so whatever a child wrote before it stopped, crashed or was killed is still
+there to be written to the run folder. It talks to the nodes over the run's bus only
+(emulator/run/host.py): it waits for both nodes' ready heartbeats, writes T0 and sends
+RunControl Start, re-enables a tripped drive when the scenario says so (Enable), and sends Stop
+when the plant says it has finished, on Ctrl-C or SIGTERM; a child that has not left 1 s after
+the Stop is killed. Exit statuses: 0 run completed, 2 bad input, 3 a process of the pair died
+(named in the message), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from canbus.frames import NodeState, RunCommand
+from emulator.run import adapt
+from emulator.run.host import Host
+from emulator.run.node_process import node_spec_json
+from emulator.run.runfolder import make_run_dir, write_scenario
+from emulator.run.scenario import Scenario
+from emulator.runtime.isolation import Isolation, isolate_cpu, restore
+from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
+from emulator.runtime.runner import NodeSpec
+from emulator.runtime.shm import FrameLog, StartTime
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_PROCESS_DIED, EXIT_INTERRUPTED = 0, 2, 3, 130
+STOP_GRACE_S = 1.0  # after the Stop: this long to leave, then killed
+STOP_REPEAT_S = 0.1  # the Stop is sent again this often until every node has left
+START_DELAY_MS = 50  # T0 is this long after the Start: the nodes rehearse meanwhile
+VIZ_READY_TIMEOUT_S = 30.0  # first run on a fresh machine compiles the numba kernel
+SUPERVISE_PERIOD_S = 0.02  # the host polls its bus and its children this often
+TRIPPED = (NodeState.SAFE, NodeState.FAULT)
+
+
+@dataclass
+class RunOptions:
+    interface: str | None = None
+    channel: str | None = None
+    lockstep: bool = False
+    viz: str = "save"  # save | live | off
+    out: Path = Path("runs")
+    progress: bool = True
+    quiet: bool = False
+    bus_logs: tuple[str, ...] = ("blf",)  # traffic log formats: blf, asc (Vector), log (candump -l)
+    controller: str = "controller"  # "scripted": the scripted source answers instead (plant-alone runs)
+
+
+@dataclass
+class RunOutcome:
+    run_dir: Path
+    status: int
+    message: str
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+class _Interrupt:
+    """SIGINT/SIGTERM → a flag (the loops and waits poll it)."""
+
+    def __init__(self) -> None:
+        self.hit = False
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Interrupt:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, self._on)
+        return self
+
+    def _on(self, signum: int, _frame: Any) -> None:
+        self.hit = True
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _spawn(kind: str, spec_json: str, log_path: Path) -> subprocess.Popen:
+    log = open(log_path, "w")  # noqa: SIM115 - handed to the child
+    return subprocess.Popen(
+        [sys.executable, "-m", "emulator.run.node_process", kind, "--spec", spec_json],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def _stop_children(procs: dict[str, subprocess.Popen], host: Host | None) -> dict[str, int | None]:
+    """Send Stop (again every 100 ms), wait ≤ 1 s, then kill: no orphan survives this function."""
+    deadline = time.monotonic() + STOP_GRACE_S
+    next_stop = 0.0
+    while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
+        if host is not None and time.monotonic() >= next_stop:
+            host.send(RunCommand.STOP)
+            next_stop = time.monotonic() + STOP_REPEAT_S
+        time.sleep(0.005)
+    for p in procs.values():
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    return {name: p.returncode for name, p in procs.items()}
+
+
+@dataclass
+class _Shared:
+    """The run's shared memory, owned here: the rings, the start time, the plant's bus trace."""
+
+    plant_ring: Any
+    ctrl_ring: Any
+    start: StartTime
+    trace: FrameLog
+
+    @classmethod
+    def create(cls, tag: str, sc: Scenario, ctrl_columns: list[str]) -> _Shared:
+        from viz.ring import TelemetryRing
+        from viz.signals import PLANT_COLUMNS
+
+        n = sc.n_ticks
+        return cls(
+            TelemetryRing.create(f"{tag}-plant", PLANT_COLUMNS, n + 16),
+            TelemetryRing.create(f"{tag}-ctrl", ctrl_columns, n + 16),
+            StartTime.create(f"{tag}-start"),
+            FrameLog.create(f"{tag}-frames", 4 * n + 64 + 3 * int(sc.duration * 10 + 10)),
+        )
+
+    def close(self) -> None:
+        for r in (self.plant_ring, self.ctrl_ring):
+            r.unlink()
+        self.start.close()
+        self.trace.close()
+
+
+def _controller_columns(sc: Scenario, opts: RunOptions) -> list[str]:
+    from firmware_model.node import build_controller
+    from viz.signals import controller_columns
+
+    if opts.controller == "scripted" and not opts.lockstep:
+        return controller_columns()
+    return controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS)
+
+
+def _open_bus_choice(sc: Scenario, opts: RunOptions) -> tuple[str, str | None, dict[str, Any]]:
+    """The run's bus, opened once: one that cannot be opened is bad input, refused before any file exists."""
+    from canbus.bus import BusOpenError, open_bus, resolve_bus
+
+    if opts.lockstep:
+        return "virtual", "lockstep", {"interface": "virtual", "channel": "lockstep", "source": "lockstep"}
+    sb = {"interface": sc.bus.interface, "channel": sc.bus.channel}
+    try:
+        choice = resolve_bus(opts.interface, opts.channel, scenario_bus=sb)
+        probe = open_bus(choice.interface, choice.channel)
+    except BusOpenError as exc:
+        raise BadInputError(str(exc)) from None
+    probe.shutdown()
+    source = {"interface": choice.interface, "channel": choice.channel, "source": choice.describe()}
+    return choice.interface, choice.channel, source
+
+
+def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
+    """Run one scenario (paced pair, or lockstep) and write its run folder."""
+    from emulator.run.collect import collect_run
+
+    interface, channel, bus_choice = _open_bus_choice(sc, opts)
+    run_dir = make_run_dir(opts.out, sc)
+    write_scenario(run_dir / "scenario.yaml", sc)
+    tag = f"pmsmhil-{os.getpid()}-{secrets.token_hex(3)}"
+    shared = _Shared.create(tag, sc, _controller_columns(sc, opts))
+    rt_cpu = pick_rt_cpu(sc.realtime.cpu)
+    procs: dict[str, subprocess.Popen] = {}
+    status, message = EXIT_OK, "completed"
+    reports: dict[str, Any] = {}
+    host: Host | None = None
+    t_start = time.time()
+    own_affinity = os.sched_getaffinity(0)
+    # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
+    others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
+    isolation: Isolation | None = None
+    spool: Path | None = None
+
+    def isolate() -> None:
+        """Once both nodes are ready (start-up runs with the machine as it was): the plant's CPU
+        for the paced part only."""
+        nonlocal isolation
+        if sc.realtime.isolate and rt_cpu is not None and others:
+            isolation = isolate_cpu(rt_cpu, others)
+
+    try:
+        with _Interrupt() as intr:
+            if opts.viz != "off":
+                spool = recording_spool(sc, tag) if not opts.lockstep else None
+                procs["viz"] = _spawn_viz(sc, opts, run_dir, shared, others, spool)
+            if others:
+                os.sched_setaffinity(0, set(others))
+            if opts.lockstep:
+                status, message, reports = _run_lockstep(sc, shared, intr, opts)
+            else:
+                host = Host(interface, channel)
+                _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, procs)
+                status, message = _supervise(sc, procs, host, shared, intr, opts, viz_log=run_dir / "viz.log"
+                                             if "viz" in procs else None, on_ready=isolate)  # fmt: skip
+            shared.plant_ring.close_writer()  # for a killed writer; harmless after a clean close
+            shared.ctrl_ring.close_writer()
+            codes = _stop_children({k: v for k, v in procs.items() if k != "viz"}, host)
+            if "viz" in procs:
+                _wait_viz(procs["viz"], intr)
+            if intr.hit and status == EXIT_OK:
+                status, message = (
+                    EXIT_INTERRUPTED,
+                    "interrupted (Ctrl-C): run folder written with what was measured",
+                )
+            for name in ("plant", "ctrl"):
+                p = run_dir / f".{name}.json"
+                if p.exists():
+                    reports[name] = json.loads(p.read_text())
+                    p.unlink()
+            reports["exit_codes"] = codes
+            if host is not None:
+                reports["host"] = host.report()
+    finally:
+        os.sched_setaffinity(0, own_affinity)  # the caller (a benchmark, a test) gets its CPUs back
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        if host is not None:
+            host.close()
+        if spool is not None and spool.exists():  # the viz was killed before it moved it
+            from viz.process import move_recording
+
+            move_recording(spool, run_dir / "recording.rrd")
+        if isolation is not None:  # after the children: nothing of the run is left on the plant's CPU
+            restore(isolation)
+            reports["isolation"] = isolation.report()
+        summary = collect_run(
+            run_dir, sc, shared.plant_ring, shared.ctrl_ring, shared.trace, reports=reports, bus_choice=bus_choice,
+            lockstep=opts.lockstep, status=(status, message), wall_s=time.time() - t_start,
+            bus_logs=opts.bus_logs, t0_wall=_t0_wall(shared.start) or t_start,
+        )  # fmt: skip
+        shared.close()
+    return RunOutcome(run_dir=run_dir, status=status, message=message, summary=summary)
+
+
+def _spawn_viz(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, others: list[int],
+               spool: Path | None) -> subprocess.Popen:  # fmt: skip
+    cmd = [sys.executable, "-m", "viz.process", "--run-dir", str(run_dir), "--mode", opts.viz,
+           "--ring", shared.plant_ring.name, "--ring", shared.ctrl_ring.name,
+           "--title", f"{sc.name} / {sc.controller.name}"]  # fmt: skip
+    if others:
+        cmd += ["--cpu", ",".join(map(str, others))]
+    if spool is not None:
+        cmd += ["--spool", str(spool)]
+    return subprocess.Popen(
+        cmd,
+        stdout=open(run_dir / "viz.log", "w"),
+        stderr=subprocess.STDOUT,
+    )
+
+
+def _spawn_pair(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, interface: str,
+                channel: str | None, rt_cpu: int | None, procs: dict[str, subprocess.Popen]) -> None:  # fmt: skip
+    """The controller (or the scripted source), then the plant, each with its spec."""
+    rt = sc.realtime
+    common = {"interface": interface, "channel": channel, "start": shared.start.shm.name,
+              "sched_fifo": rt.sched_fifo, "rehearse": rt.rehearse, "spin_us": rt.spin_us}  # fmt: skip
+    ctrl_io = NodeSpec(role="controller", ring=shared.ctrl_ring.name, report=str(run_dir / ".ctrl.json"),
+                       cpu=pick_ctrl_cpu(rt_cpu), **common)  # fmt: skip
+    plant_io = NodeSpec(role="plant", ring=shared.plant_ring.name, report=str(run_dir / ".plant.json"),
+                        cpu=rt_cpu, trace=shared.trace.shm.name, **common)  # fmt: skip
+    if opts.controller == "scripted":
+        from emulator.nodes.scripted import ScriptedConfig
+
+        ctrl_spec = node_spec_json("scripted", ctrl_io, ScriptedConfig(Ts=sc.control_period), None)
+    else:
+        ctrl_spec = node_spec_json("controller", ctrl_io, adapt.controller_node_config(sc),
+                                   adapt.injector_config(sc, "controller"))  # fmt: skip
+    procs["controller"] = _spawn("scripted" if opts.controller == "scripted" else "controller", ctrl_spec,
+                                 run_dir / "controller.log")  # fmt: skip
+    plant_spec = node_spec_json("plant", plant_io, adapt.plant_node_config(sc), adapt.injector_config(sc, "plant"))
+    procs["plant"] = _spawn("plant", plant_spec, run_dir / "plant.log")
+
+
+RECORDING_BYTES_PER_TICK = 1400  # [B] upper bound: ~1280 B per tick if every series changed every tick (128 MB per 10 s before thinning); ~940 B thinned (viz.send)
+SPOOL_DIR = Path("/dev/shm")
+SPOOL_SHARE = 0.25  # spool only if the whole recording fits in this share of the tmpfs's free space
+
+
+def recording_spool(sc: Scenario, tag: str) -> Path | None:
+    """Where the viz writes the recording during a real-time run: a file on tmpfs, moved into the
+    run folder when the viz is done; None (write straight to the run folder) when there is no
+    /dev/shm or the run's recording would not fit in a quarter of its free space.
+
+    Why: the recording is ~14 MB/s. The kernel writes dirty pages back 30 s after they were
+    written, so from 30 s into a run the disk writes of its own recording ran beside the pair.
+    Measured here (8 s blocks back to back): a block with ~220 MB of the previous blocks' recordings
+    dirty skipped 0.41-0.50 % of its periods, against 0.03-0.09 % after a sync.
+    """
+    try:
+        st = os.statvfs(SPOOL_DIR)
+    except OSError:
+        return None
+    need = sc.n_ticks * RECORDING_BYTES_PER_TICK
+    if need > SPOOL_SHARE * st.f_bavail * st.f_frsize or not os.access(SPOOL_DIR, os.W_OK):
+        return None
+    return SPOOL_DIR / f"{tag}-recording.rrd"
+
+
+def _t0_wall(start: StartTime) -> float:
+    """Wall-clock time (Unix s) of T0, for the traffic log's timestamps (0 if never started)."""
+    t0 = start.t0_ns
+    return time.time() - (time.monotonic_ns() - t0) * 1e-9 if t0 else 0.0
+
+
+class BadInputError(Exception):
+    pass
+
+
+BadInput = BadInputError
+
+
+def _run_lockstep(sc: Scenario, shared: _Shared, intr: _Interrupt, opts: RunOptions) -> tuple[int, str, dict[str, Any]]:
+    from emulator.run.lockstep import run_lockstep
+
+    res = run_lockstep(sc, plant_ring=shared.plant_ring, ctrl_ring=shared.ctrl_ring, frame_log=shared.trace,
+                       progress=opts.progress, stop_flag=lambda: intr.hit)  # fmt: skip
+    shared.plant_ring.close_writer()
+    shared.ctrl_ring.close_writer()
+    sched = {"policy": "lockstep (no pacing)", "pid": os.getpid()}
+    reports = {
+        "plant": {"reason": "completed", "sched": sched, "counters": res.plant.counters()},
+        "ctrl": {"reason": "completed", "sched": sched, "counters": res.controller.counters()},
+    }
+    if res.ticks < sc.n_ticks:
+        return EXIT_INTERRUPTED, f"interrupted at tick {res.ticks}", reports
+    return EXIT_OK, "completed (lockstep)", reports
+
+
+def _viz_ready(procs: dict[str, subprocess.Popen], viz_log: Path | None, t_viz: float) -> bool:
+    """True once the viz says it is ready, or when it is absent, late or gone (the run does not wait)."""
+    if viz_log is None or time.monotonic() > t_viz or procs["viz"].poll() is not None:
+        return True
+    try:
+        return "viz: ready" in viz_log.read_text()
+    except OSError:
+        return False
+
+
+def _await_ready(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, intr: _Interrupt,
+                 viz_log: Path | None) -> tuple[int, str] | None:  # fmt: skip
+    """Wait for both nodes' ready heartbeats (and the viz, so that it shows the run from its
+    start); None when they are ready, else the run's (status, message)."""
+    t_wait = time.monotonic() + sc.realtime.ready_timeout_s
+    t_viz = time.monotonic() + VIZ_READY_TIMEOUT_S
+    while True:
+        host.poll()
+        if host.ready("plant") and host.ready("controller") and _viz_ready(procs, viz_log, t_viz):
+            return None
+        for name in ("plant", "controller"):
+            rc = procs[name].poll()
+            if rc is not None:
+                return EXIT_PROCESS_DIED, f"{name} process exited during start-up (status {rc}); see its log"
+        if intr.hit:
+            return EXIT_INTERRUPTED, "interrupted before the start"
+        if time.monotonic() > t_wait:
+            late = [n for n in ("plant", "controller") if not host.ready(n)]
+            return EXIT_PROCESS_DIED, (f"the pair was not ready within {sc.realtime.ready_timeout_s:g} s "
+                                       f"(not ready: {', '.join(late) or 'viz'}; on a slow machine raise "
+                                       "realtime.ready_timeout_s)")  # fmt: skip
+        time.sleep(SUPERVISE_PERIOD_S)
+
+
+def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, shared: _Shared, intr: _Interrupt,
+               opts: RunOptions, viz_log: Path | None = None,
+               on_ready: Callable[[], None] | None = None) -> tuple[int, str]:  # fmt: skip
+    """Start the run once the pair is ready (``on_ready`` is called just before), then watch it
+    until the plant has finished: re-enable a tripped drive (``drive.host_reenable_ms``), name a
+    process that died."""
+    failed = _await_ready(sc, procs, host, intr, viz_log)
+    if failed is not None:
+        return failed
+    if on_ready is not None:
+        on_ready()
+    shared.start.t0_ns = time.monotonic_ns() + START_DELAY_MS * 1_000_000
+    host.send(RunCommand.START, START_DELAY_MS)
+    bar = None
+    if opts.progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=sc.n_ticks, desc="run", unit="tick", unit_scale=True, mininterval=0.5, leave=False)
+    status, message = EXIT_OK, "completed"
+    ctrl_dead_reported = False
+    last = 0
+    reenable_ms = sc.drive.host_reenable_ms
+    tripped_at: float | None = None
+    while True:
+        host.poll()
+        k = shared.plant_ring.count
+        plant_state = host.nodes["plant"].state
+        if reenable_ms is not None:  # the host's supervision of the drive (see DriveConfig)
+            if plant_state in TRIPPED:
+                now = time.monotonic()
+                if tripped_at is None:
+                    tripped_at = now
+                elif (now - tripped_at) * 1e3 >= reenable_ms:
+                    host.send(RunCommand.ENABLE)
+                    tripped_at = None
+            else:
+                tripped_at = None
+        if bar is not None:
+            bar.update(k - last)
+            last = k
+        rc_p = procs["plant"].poll()
+        rc_c = procs["controller"].poll()
+        if rc_p is not None:
+            if rc_p not in (0, 130) and not intr.hit:
+                status, message = EXIT_PROCESS_DIED, f"plant process died (status {rc_p}) at tick {k}"
+            break
+        if plant_state == NodeState.STOPPED:
+            break
+        if rc_c is not None and not ctrl_dead_reported and not intr.hit:
+            ctrl_dead_reported = True
+            status = EXIT_PROCESS_DIED
+            message = (f"controller process died (status {rc_c}) at t = {k * sc.control_period:.4f} s "
+                       f"(tick {k}); the plant kept running on its watchdog")  # fmt: skip
+        if intr.hit:
+            break
+        time.sleep(SUPERVISE_PERIOD_S)
+    if bar is not None:
+        bar.close()
+    return status, message
+
+
+VIZ_DRAIN_S = 120.0  # a viz that has not finished the recording by then is killed
+VIZ_INTERRUPT_GRACE_S = 5.0  # after Ctrl-C: this long to finish on its own, then SIGINT ...
+VIZ_SIGINT_GRACE_S = 10.0  # ... and this long to drain what is left, then it is killed
+
+
+def _wait_viz(p: subprocess.Popen, intr: _Interrupt) -> None:
+    """The viz drains the closed rings and finishes the recording; give it time, then stop it."""
+    start = time.monotonic()
+    limit = start + VIZ_DRAIN_S
+    asked = False
+    while p.poll() is None and time.monotonic() < limit:
+        if intr.hit and not asked and time.monotonic() > start + VIZ_INTERRUPT_GRACE_S:
+            p.send_signal(signal.SIGINT)  # drains what is left, then leaves
+            asked = True
+            limit = min(limit, time.monotonic() + VIZ_SIGINT_GRACE_S)
+        time.sleep(0.05)
+    if p.poll() is None:
+        p.kill()
+        p.wait()

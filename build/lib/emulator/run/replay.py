@@ -1,0 +1,39 @@
+"""`pmsm-hil replay RUN_DIR`: lockstep replay of a real-time run, compared bit for bit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from emulator.run.lockstep import ReplayRecord, compare_runs, lockstep_signals
+from emulator.run.scenario import ScenarioError, load_scenario
+
+COMPARED = ["w", "theta", "i_d", "i_q", "iq_cmd", "u_d", "u_q", "speed_raw", "id_raw", "iq_raw", "iqref_raw"]
+
+
+def replay_signals(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(recorded signals, replayed signals) of a run folder."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "signals.parquet").exists():
+        raise ScenarioError(f"{run_dir}: not a run folder (no signals.parquet)")
+    sc = load_scenario(run_dir / "scenario.yaml")
+    rec = ReplayRecord.from_signals(run_dir / "signals.parquet")
+    replayed = lockstep_signals(sc, replay=rec)
+    recorded = {c: np.asarray(v) for c, v in pq.read_table(run_dir / "signals.parquet").to_pydict().items()}
+    return recorded, replayed
+
+
+def replay_run(run_dir: Path) -> int:
+    recorded, replayed = replay_signals(run_dir)
+    diff = compare_runs(recorded, replayed, COMPARED)
+    n = len(recorded["k"])
+    late = int(np.sum(np.asarray(recorded["late"]) > 0))
+    bad = {c: d for c, d in diff.items() if d}
+    print(f"replayed {n} ticks ({late} held a stale command) in lockstep")
+    if bad:
+        print("NOT bit-exact: ticks differing per column: " + ", ".join(f"{c} {d}" for c, d in bad.items()))
+        return 1
+    print(f"bit-exact: every command and state of the {len(COMPARED)} compared signals matches")
+    return 0

@@ -1,0 +1,221 @@
+"""Keep the plant's CPU for the plant: move the kernel's movable work off it for the run.
+
+Why: on a kernel without full preemption (this VM: 6.18, PREEMPT_DYNAMIC booted as
+``preempt=none``, debugfs locked so the mode cannot be changed) a SCHED_FIFO task that wakes while
+a kernel thread runs on its CPU waits until that thread reaches a preemption point. Traced here
+(ftrace sched_switch/sched_wakeup on the plant's CPU during a run): DAMON's ``kdamond.0`` (the
+VM's pageout scheme, woken every ~512 ms) held the plant's CPU for 120–190 µs each time it woke
+there, and the tick it delayed overran. Real-time practice (``tuna --isolate``, ``cset shield
+--kthread``, tuned's realtime profile) is to move whatever may move to the other CPUs:
+
+* kernel threads that are not bound to a CPU (PF_KTHREAD without PF_NO_SETAFFINITY): kdamond,
+  kcompactd, khugepaged, unbound kworkers, ...;
+* the unbound workqueues' CPU mask (``/sys/devices/virtual/workqueue/cpumask``);
+* device interrupts (``/proc/irq/N/smp_affinity_list``). Managed interrupts (e.g. a virtio-blk
+  queue's) refuse the change; they are reported as unmovable.
+
+Everything moved is put back as it was by :func:`restore` (the orchestrator does so when the run
+ends, Ctrl-C included; a SIGKILLed orchestrator leaves them on the other CPUs, which is harmless).
+Without root nothing can move: the report says so and the run goes on. User processes are left
+where they are: a SCHED_FIFO plant preempts them at once.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PF_KTHREAD = 0x00200000  # include/linux/sched.h: "I am a kernel thread"
+PF_NO_SETAFFINITY = 0x04000000  # "Userland is not allowed to meddle with cpus_mask" (per-CPU kthreads)
+WQ_CPUMASK = Path("/sys/devices/virtual/workqueue/cpumask")
+PROC = Path("/proc")
+
+
+@dataclass
+class Isolation:
+    """What :func:`isolate_cpu` moved off ``cpu`` (and how to put it back)."""
+
+    cpu: int
+    housekeeping: list[int]
+    threads: list[tuple[int, str, list[int]]] = field(default_factory=list)  # pid, comm, old CPUs
+    irqs: list[tuple[int, str, str]] = field(default_factory=list)  # irq, name, old smp_affinity_list
+    unmovable_irqs: list[tuple[int, str]] = field(default_factory=list)  # irq, name (managed)
+    workqueue_mask: str | None = None  # old hex mask, if changed
+    not_permitted: int = 0  # moves refused for want of privilege
+    restored: bool = False
+
+    def report(self) -> dict[str, Any]:
+        """A JSON-ready summary for timing.json."""
+        return {
+            "cpu": self.cpu,
+            "housekeeping_cpus": self.housekeeping,
+            "kernel_threads_moved": sorted({comm for _, comm, _ in self.threads}),
+            "n_kernel_threads_moved": len(self.threads),
+            "irqs_moved": [f"{n} {name}" for n, name, _ in self.irqs],
+            "irqs_unmovable": [f"{n} {name}" for n, name in self.unmovable_irqs],
+            "workqueue_cpumask_changed": self.workqueue_mask is not None,
+            "not_permitted": self.not_permitted,
+            "restored": self.restored,
+        }
+
+
+def parse_cpu_list(text: str) -> list[int]:
+    """``"0-2,5"`` -> ``[0, 1, 2, 5]`` (the kernel's cpulist format)."""
+    out: list[int] = []
+    for part in text.strip().split(","):
+        if not part:
+            continue
+        a, _, b = part.partition("-")
+        out.extend(range(int(a), int(b or a) + 1))
+    return out
+
+
+def format_cpu_list(cpus: list[int]) -> str:
+    """``[0, 1, 2, 5]`` -> ``"0-2,5"``."""
+    cpus = sorted(set(cpus))
+    runs: list[str] = []
+    i = 0
+    while i < len(cpus):
+        j = i
+        while j + 1 < len(cpus) and cpus[j + 1] == cpus[j] + 1:
+            j += 1
+        runs.append(str(cpus[i]) if i == j else f"{cpus[i]}-{cpus[j]}")
+        i = j + 1
+    return ",".join(runs)
+
+
+def cpu_mask_hex(cpus: list[int]) -> str:
+    """The kernel's hex cpumask for ``cpus`` (``[0]`` -> ``"1"``)."""
+    m = 0
+    for c in cpus:
+        m |= 1 << c
+    return f"{m:x}"
+
+
+def kernel_thread_flags(pid: int) -> int | None:
+    """The task flags (``/proc/PID/stat`` field 9) of ``pid``, or None if it is gone."""
+    try:
+        stat = (PROC / str(pid) / "stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
+    return int(fields[6])  # field 9 overall: state ppid pgrp session tty_nr tpgid flags
+
+
+def movable_kernel_threads(cpu: int) -> list[tuple[int, str, list[int]]]:
+    """Kernel threads that may run on ``cpu`` and whose affinity user space may change."""
+    found: list[tuple[int, str, list[int]]] = []
+    for entry in PROC.iterdir():
+        if not entry.name.isdigit():
+            continue
+        pid = int(entry.name)
+        flags = kernel_thread_flags(pid)
+        if flags is None or not flags & PF_KTHREAD or flags & PF_NO_SETAFFINITY:
+            continue
+        try:
+            cpus = sorted(os.sched_getaffinity(pid))
+            comm = (entry / "comm").read_text().strip()
+        except OSError:
+            continue
+        if cpu in cpus and len(cpus) > 1:
+            found.append((pid, comm, cpus))
+    return found
+
+
+def _irqs() -> list[tuple[int, str, Path]]:
+    """(number, name, directory) of every interrupt with an affinity file."""
+    out: list[tuple[int, str, Path]] = []
+    for d in (PROC / "irq").glob("[0-9]*"):
+        if not (d / "smp_affinity_list").exists():
+            continue
+        names = [p.name for p in d.iterdir() if p.is_dir()]
+        out.append((int(d.name), ",".join(names) or "?", d))
+    return sorted(out)
+
+
+def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) -> Isolation:
+    """Move the movable kernel work off ``cpu`` onto ``housekeeping`` CPUs; never raises for a
+    refused move (it is counted). ``move_irqs=False``: kernel threads and workqueues only."""
+    iso = Isolation(cpu=cpu, housekeeping=sorted(housekeeping))
+    if not housekeeping or cpu in housekeeping:
+        return iso
+    for pid, comm, cpus in movable_kernel_threads(cpu):
+        target = [c for c in cpus if c != cpu]
+        try:
+            os.sched_setaffinity(pid, target)
+        except PermissionError:
+            iso.not_permitted += 1
+        except OSError:
+            continue  # exited meanwhile
+        else:
+            iso.threads.append((pid, comm, cpus))
+    try:
+        old = WQ_CPUMASK.read_text().strip()
+        new = cpu_mask_hex([c for c in _mask_cpus(old) if c != cpu])
+        if new != old.lstrip("0") and new != "0":
+            WQ_CPUMASK.write_text(new)
+            iso.workqueue_mask = old
+    except PermissionError:
+        iso.not_permitted += 1
+    except OSError:
+        pass  # no such knob (old kernel) or a mask the kernel refuses
+    for n, name, d in _irqs() if move_irqs else []:
+        f = d / "smp_affinity_list"
+        try:
+            old = f.read_text().strip()
+        except OSError:
+            continue
+        cpus = parse_cpu_list(old)
+        eff = _effective(d)
+        if cpu not in cpus and cpu not in eff:
+            continue
+        target = [c for c in cpus if c != cpu] or housekeeping
+        try:
+            f.write_text(format_cpu_list(target))
+        except PermissionError:
+            if os.geteuid() != 0:
+                iso.not_permitted += 1
+            else:
+                iso.unmovable_irqs.append((n, name))  # managed: the kernel refuses (EPERM/EIO)
+        except OSError:
+            iso.unmovable_irqs.append((n, name))
+        else:
+            iso.irqs.append((n, name, old))
+    return iso
+
+
+def _effective(d: Path) -> list[int]:
+    try:
+        return parse_cpu_list((d / "effective_affinity_list").read_text())
+    except (OSError, ValueError):
+        return []
+
+
+def _mask_cpus(mask: str) -> list[int]:
+    """The CPUs of a kernel hex cpumask (``"3"`` or ``"00000000,00000003"`` -> ``[0, 1]``)."""
+    m = int(mask.replace(",", ""), 16)
+    return [i for i in range(m.bit_length()) if m >> i & 1]
+
+
+def restore(iso: Isolation) -> None:
+    """Put back what :func:`isolate_cpu` moved (best effort: a thread may have exited)."""
+    if iso.restored:
+        return
+    for pid, _, cpus in iso.threads:
+        try:
+            os.sched_setaffinity(pid, cpus)
+        except OSError:
+            pass
+    if iso.workqueue_mask is not None:
+        try:
+            WQ_CPUMASK.write_text(iso.workqueue_mask)
+        except OSError:
+            pass
+    for n, _, old in iso.irqs:
+        try:
+            (PROC / "irq" / str(n) / "smp_affinity_list").write_text(old)
+        except OSError:
+            pass
+    iso.restored = True

@@ -1,0 +1,301 @@
+"""The controller as a bus node: receive y_k, compute u_k, publish it with sequence k.
+
+This is the firmware's "scheduler": the speed-loop task is triggered by the arrival of the
+SpeedFeedback frame of sample k (the CurrentFeedback frame of the same sample is sent first by
+the plant; if it is missing the last one is held and counted). Its deadline is t_(k+1). The
+runtime (emulator/runtime/serve.py) feeds it frames; lockstep feeds it the same way. Only
+integers cross into the controller (``ctrl.step`` takes raw Q16 values).
+
+It knows of the plant only what the bus says: the samples, and PlantStatus (the plant's state:
+a silence after the plant said "stopped" is the end of the run, not a feedback timeout; its
+heartbeat is supervised). The bus scales are checked against the firmware's Q formats at
+construction, and the status cycle time is the DBC's.
+
+Controller states (ControllerStatus.State, canbus.frames.NodeState): ready (no feedback yet),
+running, safe (feedback timeout: nothing to answer), stopped.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import can
+
+from canbus import frames
+from canbus.frames import CommandFlag, FaultBit, NodeState, RunCommand
+from firmware_model.factory import make_controller
+from firmware_model.qformats import Q_I, Q_W
+from firmware_model.reference import ReferenceGenerator
+from viz.signals import controller_columns
+
+HEARTBEAT_TIMEOUT_PERIODS = 3.5  # the plant's heartbeat is lost after 3.5 of its cycle times
+WARM_UP_STEPS = 200  # steps of a throw-away controller before the run (allocations, caches)
+_CLAMPED, _ESO_ON = int(CommandFlag.IQ_CLAMPED), int(CommandFlag.ESO_ON)
+_MALFORMED = int(FaultBit.MALFORMED_FRAME)
+_RUNNING = int(NodeState.RUNNING)
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    """The controller node's parameters (emulator.run.adapt builds them from a scenario)."""
+
+    controller: str  # one of firmware_model.CONTROLLER_NAMES
+    controller_cfg: dict[str, Any]  # {"gains": {...}, "eso": {...}} (make_controller's controller_cfg)
+    motor: dict[str, float]  # the controller's model of the motor: R, L, psi_f, p, J, B [SI]
+    Ts: float  # sample period [s]
+    i_max: float  # iq* clamp [A]
+    reference: tuple[tuple[float, float], ...]  # (t [s], ω* [rad/s]) steps
+    reference_rate: float | None = None  # ramp slope [rad/s²]; None: steps
+    stall: tuple[float, float] | None = None  # injected fault: at t [s] the firmware hangs for [s]
+
+
+def build_controller(config: ControllerNodeConfig) -> Any:
+    """The fixed-point controller the configuration asks for."""
+    return make_controller(config.controller, config.controller_cfg, config.motor, config.Ts, config.i_max)
+
+
+def _bus_shift(spec: frames.FrameSpec, signal: str, q: int) -> int:
+    """Left shift from a bus signal's counts to the firmware's Q``q`` (refuses a non-power-of-two scale)."""
+    scale = spec.scales[spec.index(signal)]
+    shift = q + math.log2(scale)
+    if shift != int(shift) or shift < 0:
+        raise frames.DbcLayoutError(f"{spec.name}.{signal}: factor {scale!r} is not 2^-n with n <= {q} (Q{q})")
+    return int(shift)
+
+
+class ControllerNode:
+    """One controller on one bus; feed it every received frame with :meth:`on_frame`."""
+
+    role = "controller"
+    paced = False
+    status_frame = frames.CONTROLLER_STATUS
+
+    def __init__(
+        self,
+        config: ControllerNodeConfig,
+        bus: can.BusABC,
+        *,
+        ring: Any = None,
+        injector: Any = None,
+        replay: dict[int, int] | None = None,
+    ) -> None:
+        self.config = config
+        self.bus = bus
+        self.Ts = config.Ts
+        self.ctrl = build_controller(config)
+        self.ref = ReferenceGenerator(list(config.reference), self.Ts, config.reference_rate)
+        self.ring = ring
+        self.injector = injector
+        self.replay = replay  # k -> k of the current frame used, for the samples to process
+        self.columns = controller_columns(self.ctrl.TELEMETRY_FIELDS)
+        self._tele_scale = list(self.ctrl.TELEMETRY_SCALE)
+        self._cmd = frames.CURRENT_COMMAND
+        self._speed = frames.SPEED_FEEDBACK
+        self._cur = frames.CURRENT_FEEDBACK
+        self._cst = frames.CONTROLLER_STATUS
+        if _bus_shift(self._speed, "Speed", Q_W) or _bus_shift(self._cmd, "IqRef", Q_I):
+            raise frames.DbcLayoutError("SpeedFeedback.Speed and CurrentCommand.IqRef must be the firmware's Q16")
+        self.iq_shift = _bus_shift(self._cur, "Iq", Q_I)  # CurrentFeedback.Iq counts → Q16 A
+        self.msg_cmd = self._cmd.new_message()
+        self.msg_status = self._cst.new_message()
+        self.i_max_q16 = int(round(config.i_max * (1 << Q_I)))
+        eso = config.controller_cfg.get("eso") or {}
+        self.eso_flag = _ESO_ON if eso.get("enabled", True) else 0
+        self.status_every = max(1, round(self._cst.period_s / self.Ts))
+        self.plant_heartbeat_ns = int(HEARTBEAT_TIMEOUT_PERIODS * frames.PLANT_STATUS.period_s * 1e9)
+        stall = config.stall
+        self.stall_at_k = round(stall[0] / self.Ts) if stall else -1
+        self.stall_s = stall[1] if stall else 0.0
+        # state
+        self.state = NodeState.READY
+        self.plant_state: int | None = None  # PlantStatus.State, as last received
+        self.last_plant_status_ns = 0
+        self.faults = 0
+        self.last_k = -1  # newest sample processed
+        self.cur_k = -1  # newest current-feedback sample
+        self.iq_q16 = 0  # measured i_q, Q16 A
+        self.cur_store: dict[int, int] = {}  # k -> iq Q16, for replay
+        self.samples = 0
+        self.missing_current = 0
+        self.rx_bad = 0
+        self.rx_frames = 0
+        self.rx_by_id: dict[int, int] = {}
+        self.tx_errors = 0
+        self.stale_samples = 0
+        self.feedback_timeouts = 0
+        self.rx_left_at_stop = 0  # frames still queued when the run stopped (never processed)
+        self.rx_left_by_id: dict[str, int] = {}  # the same, by CAN ID
+        self.status_counter = 0
+        self.stop_requested = False
+        self.t0_ns = 0
+        self.events: list[tuple[int, str]] = []
+
+    # -- life of the node (emulator/runtime/runner.py) --------------------------------------------
+    def prepare(self) -> None:
+        """Warm the hot path (allocations, caches) on a throw-away controller, not the run's one."""
+        warm = build_controller(self.config)
+        for i in range(WARM_UP_STEPS):
+            warm.step(i << 10, 0, 0)
+
+    def start(self, t0_ns: int) -> None:
+        """T0 [ns]: the send-time bookkeeping counts from it (0 in lockstep: no clock)."""
+        self.t0_ns = t0_ns
+
+    def finish(self) -> None:
+        """The run is over: ControllerStatus says stopped."""
+        self.state = NodeState.STOPPED
+        self.send_status()
+
+    def rehearsal_peer_frames(self, k: int) -> list[can.Message]:
+        """The scratch plant of a rehearsal: CurrentFeedback then SpeedFeedback of sample k (0 A, 0 rad/s)."""
+        cur, speed = self._cur.new_message(), self._speed.new_message()
+        self._cur.struct.pack_into(cur.data, 0, k & frames.SEQ_MASK, 0, 0, NodeState.RUNNING, 0)
+        self._speed.struct.pack_into(speed.data, 0, k & frames.SEQ_MASK, 0, 0)
+        return [cur, speed]
+
+    # -- frames ----------------------------------------------------------------------------------
+    def on_frame(self, msg: can.Message, t_recv_ns: int) -> bool:
+        """Process one received frame; True when it computed and published u_k (on SpeedFeedback k)."""
+        self.rx_frames += 1
+        fid = msg.arbitration_id
+        self.rx_by_id[fid] = self.rx_by_id.get(fid, 0) + 1
+        if fid == self._speed.frame_id:
+            if msg.dlc != self._speed.dlc:
+                self._bad()
+                return False
+            seq, w_raw, _angle = self._speed.struct.unpack_from(msg.data)
+            k = frames.seq_unwrap(self.last_k, seq) if self.last_k >= 0 else seq
+            if k <= self.last_k:
+                self.stale_samples += 1
+                return False
+            return self._compute(k, w_raw, t_recv_ns)
+        if fid == self._cur.frame_id:
+            if msg.dlc != self._cur.dlc:
+                self._bad()
+                return False
+            seq, _id_raw, iq_raw, _state, _flags = self._cur.struct.unpack_from(msg.data)
+            ref = self.cur_k if self.cur_k >= 0 else self.last_k
+            k = frames.seq_unwrap(ref, seq) if ref >= 0 else seq
+            if k > self.cur_k:
+                self.cur_k = k
+                self.iq_q16 = iq_raw << self.iq_shift
+                if self.replay is not None:
+                    self.cur_store[k] = self.iq_q16
+        elif fid == frames.PLANT_STATUS.frame_id:
+            if msg.dlc >= 1:
+                self.plant_state = msg.data[0]
+                self.last_plant_status_ns = t_recv_ns
+        elif fid == frames.RUN_CONTROL.frame_id:
+            if msg.dlc >= 1 and msg.data[0] == RunCommand.STOP:
+                self.stop_requested = True
+        else:
+            self._bad()
+        return False
+
+    def _bad(self) -> None:
+        self.rx_bad += 1
+        self.faults |= _MALFORMED
+
+    def _compute(self, k: int, w_raw: int, t_recv_ns: int) -> bool:
+        if self.replay is not None:
+            if k not in self.replay:  # the real-time run never processed this sample
+                self.last_k = k
+                return False
+            iq_k = self.replay[k]
+            iq_q16 = self.cur_store.get(iq_k, 0) if iq_k >= 0 else 0
+        else:
+            iq_k = self.cur_k
+            iq_q16 = self.iq_q16
+            if self.cur_k != k:
+                self.missing_current += 1
+        if k == self.stall_at_k:  # injected fault: the firmware hangs (e.g. a flash erase)
+            self.events.append((k, f"injected controller stall {self.stall_s * 1e3:g} ms"))
+            self.faults |= int(FaultBit.STALLED)
+            time.sleep(self.stall_s)
+        if self.state != _RUNNING:
+            self.state = NodeState.RUNNING
+            self.faults &= ~int(FaultBit.FEEDBACK_TIMEOUT)
+        wref = self.ref.at(k)
+        iqref = self.ctrl.step(wref, w_raw, iq_q16, self.ref.slope(k))
+        flags = self.eso_flag | (_CLAMPED if iqref >= self.i_max_q16 or iqref <= -self.i_max_q16 else 0)
+        sat = self.ctrl.sat_count
+        self._cmd.struct.pack_into(self.msg_cmd.data, 0, k & frames.SEQ_MASK, iqref, flags, sat if sat < 255 else 255)
+        self._send(self.msg_cmd, k)
+        t_send = time.monotonic_ns() if self.t0_ns else 0
+        self.last_k = k
+        self.samples += 1
+        if k % self.status_every == 0:
+            self.send_status()
+        if self.ring is not None:
+            self._record(k, wref, iqref, w_raw, iq_q16, iq_k, sat, t_recv_ns, t_send)
+        return True
+
+    def _record(self, k: int, wref: int, iqref: int, w_raw: int, iq_q16: int, iq_k: int, sat: int,
+                t_recv_ns: int, t_send: int) -> None:  # fmt: skip
+        """Sample k's telemetry row: inputs used (the replay record), the firmware's fields, timing."""
+        t0 = self.t0_ns
+        row = [k * self.Ts, wref / 65536.0, iqref / 65536.0, iqref, w_raw, iq_q16, iq_k]
+        row += [v * s for v, s in zip(self.ctrl.telemetry(), self._tele_scale, strict=True)]
+        t_recv_us = (t_recv_ns - t0) * 1e-3 if t0 else 0.0
+        t_send_us = (t_send - t0) * 1e-3 if t0 else 0.0
+        row += [sat, t_recv_us, t_send_us, t_send_us - t_recv_us, self.feedback_timeouts, self.rx_bad]
+        self.ring.write_row(k, row)
+
+    def _send(self, msg: can.Message, k: int) -> None:
+        inj = self.injector
+        for m in inj.on_send(msg, k) if inj is not None else (msg,):
+            try:
+                self.bus.send(m)
+            except can.CanError:
+                self.tx_errors += 1
+
+    def send_status(self) -> None:
+        """ControllerStatus now: state, faults (heartbeat of the plant supervised here), counters."""
+        self.status_counter = (self.status_counter + 1) & 0xFF
+        sat = self.ctrl.sat_count
+        faults = self.faults | (int(FaultBit.SATURATION) if sat else 0)
+        if self.last_plant_status_ns and time.monotonic_ns() - self.last_plant_status_ns > self.plant_heartbeat_ns:
+            faults |= int(FaultBit.HEARTBEAT_LOST)
+        miss = min(self.missing_current + self.stale_samples + self.feedback_timeouts, 0xFFFF)
+        self._cst.struct.pack_into(
+            self.msg_status.data, 0, self.state, faults, self.status_counter, 0, min(sat, 0xFFFF), miss
+        )
+        self._send(self.msg_status, max(self.last_k, 0))
+
+    def on_silence(self) -> None:
+        """No feedback for longer than the timeout: safe state (nothing to answer), counted once.
+
+        Not a fault when the plant said it stopped: the run is over.
+        """
+        if self.plant_state == NodeState.STOPPED:
+            return
+        if self.state == _RUNNING:
+            self.state = NodeState.SAFE
+            self.faults |= int(FaultBit.FEEDBACK_TIMEOUT)
+            self.feedback_timeouts += 1
+            self.events.append((self.last_k, "feedback timeout -> safe"))
+
+    def counters(self) -> dict[str, Any]:
+        inj = self.injector
+        sat_counts = getattr(self.ctrl, "sat_counts", None)
+        return {
+            "samples": self.samples,
+            "rx_frames": self.rx_frames,
+            "rx_frames_by_id": {f"0x{i:03x}": n for i, n in sorted(self.rx_by_id.items())},
+            "rx_bad": self.rx_bad,
+            "missing_current_feedback": self.missing_current,
+            "stale_samples": self.stale_samples,
+            "feedback_timeouts": self.feedback_timeouts,
+            "rx_left_at_stop": self.rx_left_at_stop,
+            "rx_left_at_stop_by_id": dict(self.rx_left_by_id),
+            "saturations": self.ctrl.sat_count,
+            "saturations_by_site": dict(sat_counts) if sat_counts else {},
+            "tx_dropped": getattr(self.bus, "tx_dropped", 0),
+            "tx_errors": self.tx_errors,
+            "faults_injected": dict(inj.counters) if inj is not None else {},
+            "final_plant_state": self.plant_state,
+            "events": [{"tick": k, "t": k * self.Ts, "text": s} for k, s in self.events],
+        }

@@ -1,0 +1,50 @@
+"""``unixcan``: a python-can interface that broadcasts SocketCAN frames over AF_UNIX datagrams.
+
+Why: this machine's kernel has no CAN (no vcan), python-can's ``virtual`` bus is in-process only
+and ``udp_multicast`` costs more per frame. ``unixcan`` gives several OS processes one shared
+"bus" with the kernel's AF_UNIX datagram path (a few µs per frame when both ends share a CPU).
+
+Model (like a CAN bus): every node of a channel binds one ``SOCK_DGRAM`` socket in the channel
+folder ``<root>/<channel>/<pid>-<n>.sock`` (root = ``$PMSM_HIL_CAN_DIR`` or ``/tmp/pmsm-hil-can``);
+:meth:`UnixCanBus.send` writes the frame to every *other* node's socket whose receive filters
+accept it (peers.py). Each datagram is exactly SocketCAN's ``struct can_frame`` or
+``struct canfd_frame`` (wire.py).
+
+Sending never blocks and never raises for a missing or slow peer: ``EAGAIN`` (the receiver's queue
+is full — ``net.unix.max_dgram_qlen`` is 10 here), ``ECONNREFUSED`` (the peer died) and any other
+``OSError`` of a copy are counted in :attr:`UnixCanBus.tx_dropped` (one count per undelivered
+copy) and by name in :attr:`UnixCanBus.tx_errors`, like frames lost on a real bus. Peers are
+discovered by rescanning the folder at most every ``rescan_interval`` s (50 ms) while sending — a
+cheap ``stat`` of the folder, a listing only when it changed — at once after a send error, and at
+once when a newcomer's one-off hello datagram is received; sockets left by dead processes
+(``ECONNREFUSED`` on connect) are unlinked.
+
+Received messages carry ``timestamp = time.time()`` taken at reception (as socketcan's kernel
+timestamps are wall-clock) and ``timestamp_monotonic = time.monotonic()`` (same instant, for the
+tick clock); the bus also keeps :attr:`UnixCanBus.last_rx_monotonic`. Datagrams of a wrong size
+or with an impossible length field are ignored and counted in :attr:`UnixCanBus.rx_bad`.
+
+Usage: ``can.Bus(interface="unixcan", channel="pmsm0")`` (entry point in pyproject.toml).
+"""
+
+from canbus.unixcan.bus import DEFAULT_ROOT, UnixCanBus, channel_folder
+from canbus.unixcan.wire import (
+    CAN_EFF_FLAG,
+    CAN_ERR_FLAG,
+    CAN_FRAME,
+    CAN_RTR_FLAG,
+    CANFD_FRAME,
+    UnixCanMessage,
+)
+
+__all__ = [
+    "CANFD_FRAME",
+    "CAN_EFF_FLAG",
+    "CAN_ERR_FLAG",
+    "CAN_FRAME",
+    "CAN_RTR_FLAG",
+    "DEFAULT_ROOT",
+    "UnixCanBus",
+    "UnixCanMessage",
+    "channel_folder",
+]

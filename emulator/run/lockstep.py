@@ -1,0 +1,216 @@
+"""Lockstep: the same plant, firmware and codec stepped alternately in one process, no pacing.
+
+``for k: y_k = S(x_k); u_k = C(y_k); x_(k+1) = F(x_k, u_(k-1))`` over python-can's in-process
+``virtual`` bus (or ``loopback``): the plant runs the one tick loop (emulator/runtime/ticks.py)
+on a virtual clock, and after each tick the controller answers y_k. With a :class:`ReplayRecord`
+taken from a real-time run's signals.parquet (which command each tick applied, which current
+sample each controller step used, which samples the controller processed, when the host's
+re-enable took effect), lockstep reproduces every command and state of that run bit for bit;
+the fault injectors run in the replay too (their decisions depend on (seed, frame, k) alone).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from canbus import frames
+from canbus.frames import NodeState, RunCommand
+from emulator.nodes.plant import PlantNode
+from emulator.run import adapt
+from emulator.run.node_process import make_injector
+from emulator.run.scenario import Scenario
+from emulator.runtime.ticks import VirtualClock, run_ticks
+from firmware_model.node import ControllerNode
+
+_channels = itertools.count()
+
+
+@dataclass
+class ReplayRecord:
+    """What a real-time run decided that wall-clock time, not the code, chose."""
+
+    cmd_seq: list[int]  # per tick k: k of the command the plant applied (-1: none yet)
+    ctrl_inputs: dict[int, int]  # per processed sample k: k of the current frame the controller used
+    reenable_ticks: set[int] | None = None  # ticks at which a host re-enable took effect
+
+    @classmethod
+    def from_signals(cls, path: str | Path) -> ReplayRecord:
+        import pyarrow.parquet as pq
+
+        tab = pq.read_table(path, columns=["cmd_seq", "ctrl_processed", "iq_seq_used", "drive_state"]).to_pydict()
+        ds = tab["drive_state"]
+        tripped = (NodeState.SAFE, NodeState.FAULT)
+        reenable = {k for k in range(1, len(ds)) if ds[k] == NodeState.RUNNING and ds[k - 1] in tripped}
+        cmd = [int(v) for v in tab["cmd_seq"]]
+        used = {
+            k: int(u)
+            for k, (p, u) in enumerate(zip(tab["ctrl_processed"], tab["iq_seq_used"], strict=True))
+            if p
+        }
+        return cls(cmd_seq=cmd, ctrl_inputs=used, reenable_ticks=reenable)
+
+
+@dataclass
+class LockstepResult:
+    plant: PlantNode
+    controller: ControllerNode
+    ticks: int
+
+
+def run_lockstep(
+    sc: Scenario,
+    *,
+    plant_ring: Any = None,
+    ctrl_ring: Any = None,
+    frame_log: Any = None,
+    replay: ReplayRecord | None = None,
+    progress: bool = False,
+    stop_flag: Any = None,
+    interface: str = "virtual",
+) -> LockstepResult:
+    """Run the scenario in lockstep; telemetry goes to the rings when given.
+
+    interface: python-can's ``virtual`` bus (``pmsm-hil run --lockstep``), or ``loopback``
+    (canbus/loopback.py: the same frames without virtual's per-frame deepcopy; the benchmark's).
+    """
+    channel = f"pmsm-hil-lockstep-{os.getpid()}-{next(_channels)}"
+    if interface == "loopback":
+        from canbus.loopback import LoopbackBus
+
+        bus_p, bus_c = LoopbackBus(channel), LoopbackBus(channel)
+    elif interface == "virtual":
+        bus_p = can.Bus(interface="virtual", channel=channel)
+        bus_c = can.Bus(interface="virtual", channel=channel)
+    else:
+        raise ValueError(f"lockstep interface must be virtual or loopback, got {interface!r}")
+    try:
+        plant = PlantNode(
+            adapt.plant_node_config(sc),
+            bus_p,
+            ring=plant_ring,
+            frame_log=frame_log,
+            injector=make_injector(adapt.injector_config(sc, "plant")),
+            replay_cmd_seq=replay.cmd_seq if replay else None,
+            replay_reenable=replay.reenable_ticks if replay else None,
+        )
+        ctrl = ControllerNode(
+            adapt.controller_node_config(sc, with_stall=False),  # a stall is a wall-clock fault
+            bus_c,
+            ring=ctrl_ring,
+            injector=make_injector(adapt.injector_config(sc, "controller")),
+            replay=replay.ctrl_inputs if replay else None,
+        )
+        n = sc.n_ticks if replay is None else min(sc.n_ticks, len(replay.cmd_seq))
+        recv_c, on_frame = bus_c.recv, ctrl.on_frame
+        bar = _progress_bar(n) if progress else None
+
+        host = None if replay else LockstepHost(sc, bus_c)
+
+        def answer(k: int) -> None:  # the controller answers y_k before tick k+1
+            while (msg := recv_c(0.0)) is not None:
+                on_frame(msg, 0)
+            if host is not None:
+                host.after_tick(k, plant.state)
+            if bar is not None and k % 1000 == 999:
+                bar.update(1000)
+
+        plant.start(0)
+        ctrl.start(0)
+        try:
+            done = run_ticks(plant, VirtualClock(int(round(sc.control_period * 1e9))), n, after=answer, stop=stop_flag)
+        finally:
+            if bar is not None:
+                bar.close()
+        return LockstepResult(plant=plant, controller=ctrl, ticks=done)
+    finally:
+        bus_p.shutdown()
+        bus_c.shutdown()
+
+
+class LockstepHost:
+    """The host's re-enable policy in lockstep: ``drive.host_reenable_ms`` after the drive trips
+    (rounded to ticks), a RunControl Enable on the bus, taken by the plant at its next tick as in
+    a real-time run. It is sent from the controller's end of the bus (a CAN frame carries no
+    sender). A replay takes its re-enables from the record instead."""
+
+    def __init__(self, sc: Scenario, bus: can.BusABC) -> None:
+        ms = sc.drive.host_reenable_ms
+        self.after = None if ms is None else max(1, round(ms * 1e-3 / sc.control_period))
+        self.bus = bus
+        self.tripped_at: int | None = None
+        self.counter = 0
+        self.msg = frames.RUN_CONTROL.new_message()
+
+    def after_tick(self, k: int, drive_state: int) -> None:
+        if self.after is None:
+            return
+        if drive_state not in (NodeState.SAFE, NodeState.FAULT):
+            self.tripped_at = None
+        elif self.tripped_at is None:
+            self.tripped_at = k
+        elif k - self.tripped_at >= self.after:
+            self.counter = (self.counter + 1) & 0xFF
+            frames.RUN_CONTROL.struct.pack_into(self.msg.data, 0, RunCommand.ENABLE, self.counter, 0, 0)
+            self.bus.send(self.msg)
+            self.tripped_at = None
+
+
+def _progress_bar(n: int) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=n, desc="lockstep", unit="tick", mininterval=0.5, leave=False)
+
+
+class RowCollector:
+    """A ring stand-in that keeps rows in memory (lockstep without shared memory). It keeps each
+    row object as given: the nodes build a fresh one per tick."""
+
+    def __init__(self, columns: list[str]) -> None:
+        self.columns = columns
+        self.ks: list[float] = []
+        self.rows: list[object] = []
+
+    def write_row(self, k: float, values: object) -> None:
+        self.ks.append(k)
+        self.rows.append(values)
+
+    def array(self) -> np.ndarray:
+        n = len(self.rows)
+        out = np.empty((n, len(self.columns)), dtype=np.float64)
+        out[:, 0] = self.ks
+        if n:
+            out[:, 1:] = self.rows
+        return out
+
+
+def lockstep_signals(
+    sc: Scenario, replay: ReplayRecord | None = None, interface: str = "virtual"
+) -> dict[str, np.ndarray]:
+    """Run the scenario in lockstep in memory; the signals as signals.parquet holds them."""
+    from emulator.run.runfolder import merge_signals
+    from firmware_model.node import build_controller
+    from viz.signals import PLANT_COLUMNS, controller_columns
+
+    pr = RowCollector(PLANT_COLUMNS)
+    cr = RowCollector(controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS))
+    run_lockstep(sc, plant_ring=pr, ctrl_ring=cr, replay=replay, interface=interface)
+    return merge_signals(pr.columns, pr.array(), cr.columns, cr.array())
+
+
+def compare_runs(a: dict[str, np.ndarray], b: dict[str, np.ndarray], columns: list[str]) -> dict[str, int]:
+    """Number of ticks that differ (bitwise, NaN = NaN) per column of two signal tables."""
+    out: dict[str, int] = {}
+    for c in columns:
+        x = np.asarray(a[c], dtype=np.float64)
+        y = np.asarray(b[c], dtype=np.float64)
+        n = min(len(x), len(y))
+        same = (x[:n].view(np.int64) == y[:n].view(np.int64)) | (np.isnan(x[:n]) & np.isnan(y[:n]))
+        out[c] = int((~same).sum()) + abs(len(x) - len(y))
+    return out
