@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/floor.py --seconds 10 [--cpu 1] [--subprocess] [--json out.json]
 
-Every timing benchmark quotes its misses as a ratio to this figure (DESIGN.md §7).
+Every timing benchmark quotes its misses as a ratio to this figure (docs/design.md, "The floor").
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The emulator pair at 10 kHz on the default bus: late commands, overruns, response latency,
 beside the machine's floor measured in the same run.
 
-The floor is the miss rate of a bare 100 µs busy-wait loop that does nothing (DESIGN.md §7),
+The floor is the miss rate of a bare 100 µs busy-wait loop that does nothing (docs/design.md, "The floor"),
 measured on each CPU the pair uses, in the gaps between pair blocks (this VM's noise changes from
 minute to minute), in three conditions of the other CPU:
 

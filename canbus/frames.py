@@ -54,11 +54,13 @@ __all__ = [
     "FrameSpec",
     "NodeState",
     "RunCommand",
+    "check_enums",
     "decode_message",
     "encode_message",
     "load_frames",
     "seq16",
     "seq_unwrap",
+    "value_table",
 ]
 
 DBC_PATH: Path = Path(__file__).with_name("pmsm_hil.dbc")
@@ -316,17 +318,18 @@ ENUM_SIGNALS: dict[type[enum.IntEnum] | type[enum.IntFlag], tuple[tuple[str, str
 }
 
 
-def value_table(frame: str, signal: str) -> dict[int, str]:
-    """The DBC's value table (``VAL_``) of one signal: raw value → name ({} if it has none)."""
-    sig = DATABASE.get_message_by_name(frame).get_signal_by_name(signal)
+def value_table(frame: str, signal: str, db: Any = None) -> dict[int, str]:
+    """The value table (``VAL_``) of one signal of the DBC (or of ``db``): raw value → name."""
+    sig = (db or DATABASE).get_message_by_name(frame).get_signal_by_name(signal)
     return {int(v): str(n) for v, n in (sig.choices or {}).items()}
 
 
-def _check_enums() -> None:
+def check_enums(db: Any = None) -> None:
+    """Raise DbcLayoutError unless every enumeration equals its signals' value tables in ``db``."""
     for kind, signals in ENUM_SIGNALS.items():
         expected = {int(m.value): m.name.lower() for m in kind}
         for frame, signal in signals:
-            table = value_table(frame, signal)
+            table = value_table(frame, signal, db)
             if table != expected:
                 raise DbcLayoutError(
                     f"{DBC_PATH.name}: the value table of {frame}.{signal} {table} differs from "
@@ -334,7 +337,7 @@ def _check_enums() -> None:
                 )
 
 
-_check_enums()
+check_enums()
 
 
 def seq16(k: int) -> int:

@@ -13,7 +13,7 @@ accumulator; two int32 words in the C struct): ``z1x`` = ω̂ in Q32 rad/s, ``z2
 rad/s², each bounded to [−2^47, 2^47 − 2^15) so that its rounded high word fits int32: ``z1`` = ω̂ Q16 rad/s,
 ``z2`` = d̂ Q12 rad/s². The 16 extra fraction bits matter: with ω̂ in Q16 only, the per-sample
 increment Ts·δd̂ of a small d̂ error is below 1 LSB and is rounded away, which leaves a ±1 LSB
-limit cycle on iq_ff at a constant load (measured before this was added); with them the
+limit cycle on iq_ff at a constant load (measured with a Q16 ω̂); with them the
 increments are kept and iq* is constant. All products still take int32 operands (ε, d̂, u in
 their int32 formats) and constants with |M| < 2^30, so every product fits int64.
 

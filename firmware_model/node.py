@@ -80,7 +80,7 @@ class ControllerNode:
         *,
         ring: Any = None,
         injector: Any = None,
-        replay: dict[int, int] | None = None,
+        replay: dict[int, tuple[int, int, int]] | None = None,
     ) -> None:
         self.config = config
         self.bus = bus
@@ -89,7 +89,7 @@ class ControllerNode:
         self.ref = ReferenceGenerator(list(config.reference), self.Ts, config.reference_rate)
         self.ring = ring
         self.injector = injector
-        self.replay = replay  # k -> k of the current frame used, for the samples to process
+        self.replay = replay  # sample k -> (its speed, k of the current used, that current) as recorded
         self.columns = controller_columns(self.ctrl.TELEMETRY_FIELDS)
         self._tele_scale = list(self.ctrl.TELEMETRY_SCALE)
         self._cmd = frames.CURRENT_COMMAND
@@ -117,7 +117,6 @@ class ControllerNode:
         self.last_k = -1  # newest sample processed
         self.cur_k = -1  # newest current-feedback sample
         self.iq_q16 = 0  # measured i_q, Q16 A
-        self.cur_store: dict[int, int] = {}  # k -> iq Q16, for replay
         self.samples = 0
         self.missing_current = 0
         self.rx_bad = 0
@@ -166,12 +165,16 @@ class ControllerNode:
             if msg.dlc != self._speed.dlc:
                 self._bad()
                 return False
+            if self.replay is not None:  # a replay takes its samples from the record (replay_sample)
+                return False
             seq, w_raw, _angle = self._speed.struct.unpack_from(msg.data)
             k = frames.seq_unwrap(self.last_k, seq) if self.last_k >= 0 else seq
             if k <= self.last_k:
                 self.stale_samples += 1
                 return False
-            return self._compute(k, w_raw, t_recv_ns)
+            if self.cur_k != k:
+                self.missing_current += 1
+            return self._compute(k, w_raw, self.cur_k, self.iq_q16, t_recv_ns)
         if fid == self._cur.frame_id:
             if msg.dlc != self._cur.dlc:
                 self._bad()
@@ -182,8 +185,6 @@ class ControllerNode:
             if k > self.cur_k:
                 self.cur_k = k
                 self.iq_q16 = iq_raw << self.iq_shift
-                if self.replay is not None:
-                    self.cur_store[k] = self.iq_q16
         elif fid == frames.PLANT_STATUS.frame_id:
             if msg.dlc >= 1:
                 self.plant_state = msg.data[0]
@@ -199,18 +200,20 @@ class ControllerNode:
         self.rx_bad += 1
         self.faults |= _MALFORMED
 
-    def _compute(self, k: int, w_raw: int, t_recv_ns: int) -> bool:
-        if self.replay is not None:
-            if k not in self.replay:  # the real-time run never processed this sample
-                self.last_k = k
-                return False
-            iq_k = self.replay[k]
-            iq_q16 = self.cur_store.get(iq_k, 0) if iq_k >= 0 else 0
-        else:
-            iq_k = self.cur_k
-            iq_q16 = self.iq_q16
-            if self.cur_k != k:
-                self.missing_current += 1
+    def replay_sample(self, k: int) -> bool:
+        """A replay's step for sample k: the run answered it with these inputs, or never had it.
+
+        The record gives the samples the run answered, in the order it answered them, and the
+        speed and current it took from the bus for each (under injected faults a frame may have
+        claimed another sample's number, so the frames alone could not say)."""
+        inputs = self.replay.get(k) if self.replay is not None else None
+        if inputs is None:
+            return False
+        w_raw, iq_k, iq_q16 = inputs
+        return self._compute(k, w_raw, iq_k, iq_q16, 0)
+
+    def _compute(self, k: int, w_raw: int, iq_k: int, iq_q16: int, t_recv_ns: int) -> bool:
+        """Sample k: u_k from its speed and the current feedback of sample iq_k, sent with sequence k."""
         if k == self.stall_at_k:  # injected fault: the firmware hangs (e.g. a flash erase)
             self.events.append((k, f"injected controller stall {self.stall_s * 1e3:g} ms"))
             self.faults |= int(FaultBit.STALLED)

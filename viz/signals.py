@@ -84,7 +84,7 @@ PLANT_SIGNALS: tuple[Signal, ...] = (
     _S("id_raw", "2^-11 A", "/bus/raw/id_raw", "CurrentFeedback.Id"),
     _S("iq_raw", "2^-11 A", "/bus/raw/iq_raw", "CurrentFeedback.Iq"),
     # the node's
-    _S("iq_cmd", "A", "/currents/iq_applied", "iq* applied by the drive (after its clamp; 0 unless running)", "chatter"),
+    _S("iq_cmd", "A", "/currents/iq_applied", "iq* given to the drive (0 unless running; the drive clamps it to ±Imax)", "chatter"),
     _S("u_limit", "V", "/voltages/u_limit", "|u| limit Vdc/√3", "step"),
     _S("T_L", "N·m", "/load/T_L", "T_L", "step"),
     _S("cmd_seq", "tick", "/bus/raw/cmd_seq", "k of the applied command (−1 none)", "step"),

@@ -1,4 +1,4 @@
-"""Benchmark indices of a speed-step run and their physical lower bounds (DESIGN.md §5).
+"""Benchmark indices of a speed-step run and their physical lower bounds (docs/design.md, "Metrics").
 
 Units: every number in the returned dict sits in a ``{"value": v, "unit": "..."}`` object
 (``v`` is a float, or ``None`` when it does not exist, e.g. never settled). Indices that have a
@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -237,6 +238,77 @@ def _motor_params(motor: dict) -> tuple[float, float, float]:
 # main entry
 
 
+CONVENTIONS = {
+    "error": "e = w_ref - w [rad/s]; r/min = rad/s * 60/(2*pi)",
+    "integration": "trapezoid rule over the samples; ITSE/ITAE weight = t - step_time",
+    "windows": "tracking = [step_time, first load step or next reference change); "
+    "full_run = [step_time, end of record]",
+    "rise": "time between first crossings of w_start + 10 % and + 90 % of the step (interpolated)",
+    "settling": "2 % band = +-0.02*|step| around w_ref; settling = last time |e| leaves the band "
+    "in the tracking window - step_time; null if outside at the window's end",
+    "overshoot": "max (w - w_target)*sign(step)/|step|*100 in the tracking window, >= 0",
+    "steady_state": "mean of e over the last 50 ms of the window",
+    "chattering": "total variation sum |iq*[k+1] - iq*[k]|",
+    "recovery": "after load step j: last time |e| is outside the 2 % band before the next load "
+    "step (or end) - t_j; 0 = never left, null = not back by then",
+    "bound": "time-optimal step response: iq = sign(step)*Imax until w reaches w_target "
+    "(J dw/dt = 1.5 p psi_f Imax - B w - T_L0, analytic), then held; ignores current "
+    "loop, voltage limit and delays, so no controller beats it",
+}
+
+
+@dataclass(frozen=True)
+class StepWindow:
+    """The reference step of a record and its tracking window (see the module docstring)."""
+
+    step_time: float  # [s]
+    i_step: int  # its sample
+    w_start: float  # reference before the step [rad/s]
+    w_target: float  # reference at the end of the window [rad/s]
+    t_end: float  # end of the window [s] (inf: the end of the record)
+    i_last: int  # last sample of the window
+    mask: np.ndarray  # samples of the window
+
+    @property
+    def delta(self) -> float:
+        """Step size [rad/s]."""
+        return self.w_target - self.w_start
+
+    @property
+    def band(self) -> float:
+        """Settling band [rad/s]."""
+        return BAND * abs(self.delta)
+
+
+def find_step(t: np.ndarray, w_ref: np.ndarray, w: np.ndarray, loads: list[tuple[float, float]],
+              step_time: float | None) -> StepWindow:  # fmt: skip
+    """The step (given, or found from w_ref) and its window up to the first load step or the next
+    reference change."""
+    scale = 1.0 + float(np.max(np.abs(w_ref)))
+    if step_time is None:
+        if abs(w_ref[0] - w[0]) > 1e-9 * scale:
+            i_step = 0
+        else:
+            ch = np.flatnonzero(np.abs(w_ref - w_ref[0]) > 1e-12 * scale)
+            i_step = int(ch[0]) if ch.size else 0
+        step_time = float(t[i_step])
+    else:
+        step_time = float(step_time)
+        if not (t[0] <= step_time <= t[-1]):
+            raise MetricsError(
+                f"compute_metrics: step_time {step_time} s outside the record [{t[0]}, {t[-1]}] s"
+            )
+        i_step = int(np.searchsorted(t, step_time - 1e-12 * max(1.0, abs(step_time))))
+    w_start = float(w[0]) if i_step == 0 else float(w_ref[i_step - 1])
+    t_end = next((tl for tl, _ in loads if tl > step_time), float("inf"))
+    after = np.flatnonzero(np.abs(w_ref[i_step:] - w_ref[i_step]) > 1e-12 * scale)
+    if after.size:
+        t_end = min(t_end, float(t[i_step + int(after[0])]))
+    mask = (t >= t[i_step]) & (t < t_end)
+    i_last = int(np.flatnonzero(mask)[-1])
+    return StepWindow(step_time, i_step, w_start, float(w_ref[i_last]), t_end, i_last, mask)
+
+
 def compute_metrics(
     t: Sequence[float] | np.ndarray,
     w_ref: Sequence[float] | np.ndarray,
@@ -277,125 +349,86 @@ def compute_metrics(
         raise MetricsError(f"compute_metrics: i_max must be > 0, got {i_max}")
     loads = sorted((float(a), float(b)) for a, b in load_steps)
     e = w_ref - w
-
-    # --- the step -----------------------------------------------------------------------------
-    scale = 1.0 + float(np.max(np.abs(w_ref)))
-    if step_time is None:
-        if abs(w_ref[0] - w[0]) > 1e-9 * scale:
-            i_step = 0
-        else:
-            ch = np.flatnonzero(np.abs(w_ref - w_ref[0]) > 1e-12 * scale)
-            i_step = int(ch[0]) if ch.size else 0
-        step_time = float(t[i_step])
-    else:
-        step_time = float(step_time)
-        if not (t[0] <= step_time <= t[-1]):
-            raise MetricsError(
-                f"compute_metrics: step_time {step_time} s outside the record [{t[0]}, {t[-1]}] s"
-            )
-        i_step = int(np.searchsorted(t, step_time - 1e-12 * max(1.0, abs(step_time))))
-    w_start = float(w[0]) if i_step == 0 else float(w_ref[i_step - 1])
-
-    # end of the step window: first load step or next reference change after the step
-    t_end_w = float("inf")
-    for tl, _ in loads:
-        if tl > step_time:
-            t_end_w = tl
-            break
-    after = np.flatnonzero(np.abs(w_ref[i_step:] - w_ref[i_step]) > 1e-12 * scale)
-    if after.size:
-        t_end_w = min(t_end_w, float(t[i_step + int(after[0])]))
-    sw = (t >= t[i_step]) & (t < t_end_w)
-    iw = np.flatnonzero(sw)
-    i_last = int(iw[-1])
-    w_target = float(w_ref[i_last])
-    delta = w_target - w_start
-    band = BAND * abs(delta)
-    ts_, es_, ws_ = t[sw], e[sw], w[sw]
-
-    conventions = {
-        "error": "e = w_ref - w [rad/s]; r/min = rad/s * 60/(2*pi)",
-        "integration": "trapezoid rule over the samples; ITSE/ITAE weight = t - step_time",
-        "windows": "tracking = [step_time, first load step or next reference change); "
-        "full_run = [step_time, end of record]",
-        "rise": "time between first crossings of w_start + 10 % and + 90 % of the step (interpolated)",
-        "settling": "2 % band = +-0.02*|step| around w_ref; settling = last time |e| leaves the band "
-        "in the tracking window - step_time; null if outside at the window's end",
-        "overshoot": "max (w - w_target)*sign(step)/|step|*100 in the tracking window, >= 0",
-        "steady_state": "mean of e over the last 50 ms of the window",
-        "chattering": "total variation sum |iq*[k+1] - iq*[k]|",
-        "recovery": "after load step j: last time |e| is outside the 2 % band before the next load "
-        "step (or end) - t_j; 0 = never left, null = not back by then",
-        "bound": "time-optimal step response: iq = sign(step)*Imax until w reaches w_target "
-        "(J dw/dt = 1.5 p psi_f Imax - B w - T_L0, analytic), then held; ignores current "
-        "loop, voltage limit and delays, so no controller beats it",
-    }
-
+    sw = find_step(t, w_ref, w, loads, step_time)
     step = {
-        "t_step": _q(step_time, "s"),
-        "w_start": _q(w_start, "rad/s"),
-        "w_target": _q(w_target, "rad/s"),
-        "step_size_rad_s": _q(delta, "rad/s"),
-        "step_size_rpm": _q(delta * RAD_S_TO_RPM, "r/min"),
-        "window_end": _q(float(t[i_last]) if not math.isfinite(t_end_w) else t_end_w, "s"),
-        "band_rad_s": _q(band, "rad/s"),
+        "t_step": _q(sw.step_time, "s"),
+        "w_start": _q(sw.w_start, "rad/s"),
+        "w_target": _q(sw.w_target, "rad/s"),
+        "step_size_rad_s": _q(sw.delta, "rad/s"),
+        "step_size_rpm": _q(sw.delta * RAD_S_TO_RPM, "r/min"),
+        "window_end": _q(float(t[sw.i_last]) if not math.isfinite(sw.t_end) else sw.t_end, "s"),
+        "band_rad_s": _q(sw.band, "rad/s"),
+    }
+    bound, b_idx, b_times = _bound(sw, float(w[sw.i_step]), loads, kt=kt, i_max=i_max, J=J, B=B)
+    last = t >= t[-1] - STEADY_WINDOW_S
+    full_run = _index_block(_integrals(t[t >= t[sw.i_step]], e[t >= t[sw.i_step]], sw.step_time), b_idx)
+    full_run["steady_state_error_rad_s"] = _q(float(np.mean(e[last])), "rad/s")
+    full_run["steady_state_error_rpm"] = _q(float(np.mean(e[last])) * RAD_S_TO_RPM, "r/min")
+    full_run["steady_window"] = _q(float(t[-1] - t[last][0]), "s")
+    return {
+        "schema": "pmsm-hil/metrics/1",
+        "conventions": CONVENTIONS,
+        "step": step,
+        "tracking": _tracking(sw, t, e, w, b_idx, b_times),
+        "full_run": full_run,
+        "current": _current(t, iq, last, i_max),
+        "load_steps": [_load_step(j, loads, t, e, w_ref, sw.band) for j in range(len(loads))],
+        "bound": bound,
     }
 
-    # --- the bound ----------------------------------------------------------------------------
+
+def _bound(sw: StepWindow, w0: float, loads: list[tuple[float, float]], *, kt: float, i_max: float,
+           J: float, B: float) -> tuple[dict[str, Any], dict[str, float] | None, tuple]:  # fmt: skip
+    """The time-optimal response's block, its indices, and its (rise, 2 % settling) times."""
     T_L0 = 0.0
     for tl, tq in loads:
-        if tl <= step_time:
+        if tl <= sw.step_time:
             T_L0 = tq
-    w0_meas = float(w[i_step])
-    bt = BoundTrajectory(w0_meas, w_target, kt=kt, i_max=i_max, J=J, B=B, T_L0=T_L0)
-    b_idx = bt.indices() if delta != 0 else None
-    t_reach = bt.time_to(w_target) if delta != 0 else None
-
-    def _bt_time(frac: float) -> float | None:
-        return bt.time_to(w_start + frac * delta) if delta != 0 else None
-
-    b10, b90, b98 = _bt_time(0.1), _bt_time(0.9), _bt_time(1.0 - BAND)
-    b_rise = None if (b10 is None or b90 is None) else b90 - b10
-    bound = {
+    bt = BoundTrajectory(w0, sw.w_target, kt=kt, i_max=i_max, J=J, B=B, T_L0=T_L0)
+    moves = sw.delta != 0
+    b_idx = bt.indices() if moves else None
+    times = [bt.time_to(sw.w_start + f * sw.delta) if moves else None for f in (0.1, 0.9, 1.0 - BAND)]
+    b_rise = None if (times[0] is None or times[1] is None) else times[1] - times[0]
+    block = {
         "torque_constant": _q(kt, "N·m/A"),
         "i_max": _q(i_max, "A"),
         "load_torque_at_step": _q(T_L0, "N·m"),
-        "w0": _q(w0_meas, "rad/s"),
+        "w0": _q(w0, "rad/s"),
         "initial_acceleration": _q(abs(bt.accel0), "rad/s^2"),
         "mechanical_time_constant": _q(J / B if B > 0 else None, "s"),
-        "reach_time": _q(t_reach, "s"),
+        "reach_time": _q(bt.time_to(sw.w_target) if moves else None, "s"),
         "rise_time": _q(b_rise, "s"),
-        "settling_time": _q(b98, "s"),
+        "settling_time": _q(times[2], "s"),
     }
+    return block, b_idx, (b_rise, times[2])
 
-    # --- tracking indices ---------------------------------------------------------------------
-    vals = _integrals(ts_, es_, step_time)
-    tracking = _index_block(vals, b_idx)
+
+def _tracking(sw: StepWindow, t: np.ndarray, e: np.ndarray, w: np.ndarray, b_idx: dict[str, float] | None,
+              b_times: tuple) -> dict[str, Any]:  # fmt: skip
+    """Indices over the step window: integrals, rise, settling, overshoot, steady-state error."""
+    ts_, es_, ws_ = t[sw.mask], e[sw.mask], w[sw.mask]
+    tracking = _index_block(_integrals(ts_, es_, sw.step_time), b_idx)
+    delta = sw.delta
     if delta != 0:
-        r = (ws_ - w_start) / delta
+        r = (ws_ - sw.w_start) / delta
         t10, t90 = _first_crossing(ts_, r, 0.1), _first_crossing(ts_, r, 0.9)
         rise = None if (t10 is None or t90 is None) else t90 - t10
-        settled, t_exit = _last_exit(ts_, np.abs(es_), band)
-        settling = (0.0 if t_exit is None else t_exit - step_time) if settled else None
-        overshoot = max(0.0, float(np.max((ws_ - w_target) * np.sign(delta))) / abs(delta) * 100.0)
+        settled, t_exit = _last_exit(ts_, np.abs(es_), sw.band)
+        settling = (0.0 if t_exit is None else t_exit - sw.step_time) if settled else None
+        overshoot = max(0.0, float(np.max((ws_ - sw.w_target) * np.sign(delta))) / abs(delta) * 100.0)
     else:
         rise = settling = overshoot = None
-    tracking["rise_time"] = _with_bound(rise, "s", b_rise)
-    tracking["settling_time"] = _with_bound(settling, "s", b98)
+    tracking["rise_time"] = _with_bound(rise, "s", b_times[0])
+    tracking["settling_time"] = _with_bound(settling, "s", b_times[1])
     tracking["overshoot"] = _q(overshoot, "%", bound=0.0)
     sse_w = ts_ >= ts_[-1] - STEADY_WINDOW_S
     tracking["steady_state_error_rad_s"] = _q(float(np.mean(es_[sse_w])), "rad/s")
     tracking["steady_state_error_rpm"] = _q(float(np.mean(es_[sse_w])) * RAD_S_TO_RPM, "r/min")
+    return tracking
 
-    # --- full run -----------------------------------------------------------------------------
-    fw = t >= t[i_step]
-    full_run = _index_block(_integrals(t[fw], e[fw], step_time), b_idx)
-    last = t >= t[-1] - STEADY_WINDOW_S
-    full_run["steady_state_error_rad_s"] = _q(float(np.mean(e[last])), "rad/s")
-    full_run["steady_state_error_rpm"] = _q(float(np.mean(e[last])) * RAD_S_TO_RPM, "r/min")
-    full_run["steady_window"] = _q(float(t[-1] - t[last][0]), "s")
 
-    # --- current command ----------------------------------------------------------------------
+def _current(t: np.ndarray, iq: np.ndarray, last: np.ndarray, i_max: float) -> dict[str, Any]:
+    """The current command: peak, RMS, total variation (chattering), time at the limit."""
     duration = float(t[-1] - t[0])
     aiq = np.abs(iq)
     tv = float(np.sum(np.abs(np.diff(iq))))
@@ -403,7 +436,7 @@ def compute_metrics(
     dur_last = float(t[last][-1] - t[last][0])
     tv_last = float(np.sum(np.abs(np.diff(iq_last))))
     at_limit = aiq >= i_max * (1.0 - 1e-6)
-    current = {
+    return {
         "iq_peak": _q(float(np.max(aiq)), "A"),
         "iq_rms": _q(math.sqrt(_trapz(iq * iq, t) / duration), "A"),
         "iq_total_variation": _q(tv, "A"),
@@ -412,51 +445,31 @@ def compute_metrics(
         "iq_time_at_limit": _q(_trapz(at_limit.astype(float), t), "s"),
     }
 
-    # --- load steps ---------------------------------------------------------------------------
-    load_out: list[dict[str, Any]] = []
-    prev_tq = 0.0
-    for j, (tl, tq) in enumerate(loads):
-        d_tq = tq - prev_tq
-        prev_tq = tq
-        t_next = loads[j + 1][0] if j + 1 < len(loads) else float("inf")
-        entry: dict[str, Any] = {
-            "t": _q(tl, "s"),
-            "torque": _q(tq, "N·m"),
-            "delta_torque": _q(d_tq, "N·m"),
-        }
-        m = (t >= tl) & (t < t_next)
-        if tl <= t[0] or not np.any(m) or np.count_nonzero(m) < 2:
-            entry["note"] = "not inside the record (or at its first sample): no dip measured"
-            load_out.append(entry)
-            continue
-        tj, ej = t[m], e[m]
-        sgn = 1.0 if d_tq >= 0 else -1.0
-        dev = ej * sgn
-        k = int(np.argmax(dev))
-        dip = max(0.0, float(dev[k]))
-        ref_here = float(w_ref[m][0])
-        b = band if band > 0 else BAND * abs(ref_here)
-        settled, t_exit = _last_exit(tj, np.abs(ej), b)
-        rec = (0.0 if t_exit is None else t_exit - tl) if settled else None
-        entry.update(
-            {
-                "dip_rad_s": _q(dip, "rad/s"),
-                "dip_rpm": _q(dip * RAD_S_TO_RPM, "r/min"),
-                "dip_pct_of_ref": _q(dip / abs(ref_here) * 100.0 if ref_here != 0 else None, "%"),
-                "time_of_dip": _q(float(tj[k] - tl), "s"),
-                "recovery_time": _q(rec, "s"),
-                "band_rad_s": _q(b, "rad/s"),
-            }
-        )
-        load_out.append(entry)
 
-    return {
-        "schema": "pmsm-hil/metrics/1",
-        "conventions": conventions,
-        "step": step,
-        "tracking": tracking,
-        "full_run": full_run,
-        "current": current,
-        "load_steps": load_out,
-        "bound": bound,
-    }
+def _load_step(j: int, loads: list[tuple[float, float]], t: np.ndarray, e: np.ndarray, w_ref: np.ndarray,
+               band: float) -> dict[str, Any]:  # fmt: skip
+    """Load step j: its dip, when, and the recovery into the band."""
+    tl, tq = loads[j]
+    d_tq = tq - (loads[j - 1][1] if j else 0.0)
+    t_next = loads[j + 1][0] if j + 1 < len(loads) else float("inf")
+    entry: dict[str, Any] = {"t": _q(tl, "s"), "torque": _q(tq, "N·m"), "delta_torque": _q(d_tq, "N·m")}
+    m = (t >= tl) & (t < t_next)
+    if tl <= t[0] or not np.any(m) or np.count_nonzero(m) < 2:
+        entry["note"] = "not inside the record (or at its first sample): no dip measured"
+        return entry
+    tj, ej = t[m], e[m]
+    dev = ej * (1.0 if d_tq >= 0 else -1.0)
+    k = int(np.argmax(dev))
+    dip = max(0.0, float(dev[k]))
+    ref_here = float(w_ref[m][0])
+    b = band if band > 0 else BAND * abs(ref_here)
+    settled, t_exit = _last_exit(tj, np.abs(ej), b)
+    entry.update({
+        "dip_rad_s": _q(dip, "rad/s"),
+        "dip_rpm": _q(dip * RAD_S_TO_RPM, "r/min"),
+        "dip_pct_of_ref": _q(dip / abs(ref_here) * 100.0 if ref_here != 0 else None, "%"),
+        "time_of_dip": _q(float(tj[k] - tl), "s"),
+        "recovery_time": _q((0.0 if t_exit is None else t_exit - tl) if settled else None, "s"),
+        "band_rad_s": _q(b, "rad/s"),
+    })  # fmt: skip
+    return entry

@@ -69,7 +69,7 @@ class PlantNode:
         ring: Any = None,
         frame_log: Any = None,
         injector: Any = None,
-        replay_cmd_seq: list[int] | None = None,
+        replay_cmd: list[tuple[int, int | None]] | None = None,
         replay_reenable: set[int] | None = None,
     ) -> None:
         self.config = config
@@ -80,7 +80,7 @@ class PlantNode:
         self.ring = ring
         self.log = frame_log
         self.injector = injector
-        self.replay = replay_cmd_seq
+        self.replay = replay_cmd  # per tick: (k of the command applied, its IqRef while running)
         self.replay_reenable = replay_reenable or set()
         self.status_every = max(1, round(frames.PLANT_STATUS.period_s / self.Ts))
         self.heartbeat_timeout_ticks = max(1, round(HEARTBEAT_TIMEOUT_PERIODS * frames.CONTROLLER_STATUS.period_s / self.Ts))
@@ -293,9 +293,10 @@ class PlantNode:
             self.reenable_requested = True
         newest = self.newest_seq
         if self.replay is not None:  # lockstep replay of a real-time run: the recorded choice
-            seq = self.replay[k]
-            if seq > before and seq in self.cmds:
-                self._apply(seq)
+            seq, raw = self.replay[k]
+            if seq > before:
+                self.cmd_seq = seq
+                self.cmd_raw = raw if raw is not None else self.cmds.get(seq, self.cmd_raw)
         elif newest > before:
             # the newest command answering a published sample: normally exactly y_(k-1)
             if newest <= target:

@@ -26,6 +26,7 @@ from emulator.nodes.plant import PlantNode
 from emulator.run import adapt
 from emulator.run.node_process import make_injector
 from emulator.run.scenario import Scenario
+from emulator.runtime.node import period_ns
 from emulator.runtime.ticks import VirtualClock, run_ticks
 from firmware_model.node import ControllerNode
 
@@ -34,27 +35,30 @@ _channels = itertools.count()
 
 @dataclass
 class ReplayRecord:
-    """What a real-time run decided that wall-clock time, not the code, chose."""
+    """What a real-time run decided that wall-clock time, not the code, chose, and the inputs it
+    then took from the bus (a frame a fault corrupted may have claimed another sample's number)."""
 
-    cmd_seq: list[int]  # per tick k: k of the command the plant applied (-1: none yet)
-    ctrl_inputs: dict[int, int]  # per processed sample k: k of the current frame the controller used
+    cmd: list[tuple[int, int | None]]  # per tick: k of the command applied (-1 none), its IqRef while running
+    ctrl_inputs: dict[int, tuple[int, int, int]]  # per answered sample k: (speed, k of the current used, current)
     reenable_ticks: set[int] | None = None  # ticks at which a host re-enable took effect
 
     @classmethod
     def from_signals(cls, path: str | Path) -> ReplayRecord:
         import pyarrow.parquet as pq
 
-        tab = pq.read_table(path, columns=["cmd_seq", "ctrl_processed", "iq_seq_used", "drive_state"]).to_pydict()
+        cols = ["cmd_seq", "iq_cmd", "drive_state", "ctrl_processed", "w_raw", "iq_seq_used", "iq_raw_used"]
+        tab = pq.read_table(path, columns=cols).to_pydict()
         ds = tab["drive_state"]
         tripped = (NodeState.SAFE, NodeState.FAULT)
         reenable = {k for k in range(1, len(ds)) if ds[k] == NodeState.RUNNING and ds[k - 1] in tripped}
-        cmd = [int(v) for v in tab["cmd_seq"]]
-        used = {
-            k: int(u)
-            for k, (p, u) in enumerate(zip(tab["ctrl_processed"], tab["iq_seq_used"], strict=True))
-            if p
-        }
-        return cls(cmd_seq=cmd, ctrl_inputs=used, reenable_ticks=reenable)
+        scale = frames.CURRENT_COMMAND.scales[frames.CURRENT_COMMAND.index("IqRef")]
+        cmd = [
+            (int(seq), round(iq / scale) if state == NodeState.RUNNING else None)
+            for seq, iq, state in zip(tab["cmd_seq"], tab["iq_cmd"], ds, strict=True)
+        ]
+        inputs = zip(tab["ctrl_processed"], tab["w_raw"], tab["iq_seq_used"], tab["iq_raw_used"], strict=True)
+        used = {k: (int(w), int(u), int(i)) for k, (p, w, u, i) in enumerate(inputs) if p}
+        return cls(cmd=cmd, ctrl_inputs=used, reenable_ticks=reenable)
 
 
 @dataclass
@@ -97,7 +101,7 @@ def run_lockstep(
             ring=plant_ring,
             frame_log=frame_log,
             injector=make_injector(adapt.injector_config(sc, "plant")),
-            replay_cmd_seq=replay.cmd_seq if replay else None,
+            replay_cmd=replay.cmd if replay else None,
             replay_reenable=replay.reenable_ticks if replay else None,
         )
         ctrl = ControllerNode(
@@ -107,15 +111,19 @@ def run_lockstep(
             injector=make_injector(adapt.injector_config(sc, "controller")),
             replay=replay.ctrl_inputs if replay else None,
         )
-        n = sc.n_ticks if replay is None else min(sc.n_ticks, len(replay.cmd_seq))
+        n = sc.n_ticks if replay is None else min(sc.n_ticks, len(replay.cmd))
         recv_c, on_frame = bus_c.recv, ctrl.on_frame
         bar = _progress_bar(n) if progress else None
 
         host = None if replay else LockstepHost(sc, bus_c)
 
+        replay_sample = ctrl.replay_sample if replay else None
+
         def answer(k: int) -> None:  # the controller answers y_k before tick k+1
             while (msg := recv_c(0.0)) is not None:
                 on_frame(msg, 0)
+            if replay_sample is not None:  # a replay: the record says what it answered, with what
+                replay_sample(k)
             if host is not None:
                 host.after_tick(k, plant.state)
             if bar is not None and k % 1000 == 999:
@@ -124,7 +132,7 @@ def run_lockstep(
         plant.start(0)
         ctrl.start(0)
         try:
-            done = run_ticks(plant, VirtualClock(int(round(sc.control_period * 1e9))), n, after=answer, stop=stop_flag)
+            done = run_ticks(plant, VirtualClock(period_ns(plant)), n, after=answer, stop=stop_flag)
         finally:
             if bar is not None:
                 bar.close()

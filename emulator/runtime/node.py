@@ -76,6 +76,7 @@ class TickedNode(Node, Protocol):
 class ServedNode(Node, Protocol):
     """A node driven by received frames."""
 
+    last_k: int  # the newest sample it answered (-1: none yet)
     rx_left_at_stop: int  # frames still queued when it stopped (the runner counts them)
     rx_left_by_id: dict[str, int]  # the same, by CAN ID ("0x110": n)
 
@@ -87,3 +88,8 @@ class ServedNode(Node, Protocol):
 
     def send_status(self) -> None:
         """Send its heartbeat now (the serve loop does while frames are missing)."""
+
+
+def period_ns(node: Node) -> int:
+    """The node's control period [ns], as every clock of the runtime counts it."""
+    return int(round(node.Ts * 1e9))

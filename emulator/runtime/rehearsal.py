@@ -1,10 +1,10 @@
 """Rehearse a node's per-sample code before T0 on a scratch copy, so that sample 0 starts warm.
 
-The first tick of a real-time run took 250–450 µs here, against ~22 µs in steady state: its code
-ran for the first time (CPython specializes bytecode per code object over its first executions,
-python-can and the codecs set things up on first use), after ~50 ms of waiting with cold caches,
-and its lateness cascaded into overruns; the controller's first answers were late the same way.
-So in the ~50 ms between the host's Start and T0, :class:`Rehearsal` runs a scratch copy of the
+Unrehearsed, the first tick of a real-time run takes 250–450 µs here, against ~22 µs in steady
+state: its code runs for the first time (CPython specializes bytecode per code object over its
+first executions, python-can and the codecs set things up on first use) after ~50 ms of waiting
+with cold caches, and its lateness cascades into overruns; the controller's first answers are
+late the same way (docs/performance.md). So in the ~50 ms between the host's Start and T0, :class:`Rehearsal` runs a scratch copy of the
 node — built by the node's own builder, with its own state, ring and bus — through the very loop
 the run will use (:func:`~emulator.runtime.ticks.run_ticks` or :func:`~emulator.runtime.serve.serve`)
 at the run's period, against a scratch peer that answers as the real counterpart would
@@ -25,7 +25,7 @@ from typing import Any, Self
 import can
 
 from canbus.bus import refresh_peers
-from emulator.runtime.node import Node
+from emulator.runtime.node import Node, period_ns
 from emulator.runtime.realtime import monotonic_ns
 from emulator.runtime.serve import serve
 from emulator.runtime.ticks import PacedClock, run_ticks
@@ -84,8 +84,7 @@ class Rehearsal:
                 for msg in send_back(k):  # ... and answers it
                     peer.send(msg)
 
-            period = int(round(node.Ts * 1e9))
-            ticks = run_ticks(node, PacedClock(t0, period, int(spin_us * 1000)), 1 << 62, after=answer,
+            ticks = run_ticks(node, PacedClock(t0, period_ns(node), int(spin_us * 1000)), 1 << 62, after=answer,
                               until_ns=until_ns)  # fmt: skip
             return {"ticks": ticks, "late_commands": int(node.late_commands)}
         status_id = node.status_frame.frame_id

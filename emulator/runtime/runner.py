@@ -34,7 +34,7 @@ import can
 
 from canbus.bus import open_bus, refresh_peers
 from canbus.frames import RUN_CONTROL, NodeState, RunCommand
-from emulator.runtime.node import Node
+from emulator.runtime.node import Node, period_ns
 from emulator.runtime.realtime import configure_process, monotonic_ns
 from emulator.runtime.rehearsal import GUARD_NS, Rehearsal, close_rehearsal, scratch_interface
 from emulator.runtime.serve import serve
@@ -132,8 +132,7 @@ def run_node(spec: NodeSpec, build: Build) -> int:
 def _run(node: Node, spec: NodeSpec, t0: int) -> str:
     """Pace or serve the node from T0; why it ended."""
     if node.paced:
-        period = int(round(node.Ts * 1e9))
-        clock = PacedClock(t0, period, int(spec.spin_us * 1000))
+        clock = PacedClock(t0, period_ns(node), int(spec.spin_us * 1000))
         done = run_ticks(node, clock, node.n_ticks, stop=signalled)
         if done == node.n_ticks:
             return "completed"

@@ -1,15 +1,18 @@
 """The frame loop of a node driven by what it receives (the controller, the scripted source).
 
-The node knows only T0 (the shared start time) and its own period: the plant's samples come at
-period boundaries T0 + n·Ts. So it sleeps until just before the next boundary whose sample it
-has not answered, then polls its socket: the frame is picked up within µs of its arrival without
-a cross-CPU wake-up (~70 µs on this VM). A sample that arrived in the second half of its period
-was late, so the next one may be close behind: then it polls at once. After two periods without
-any frame (the plant skipped periods, stalled or stopped) it falls back to a blocking receive
-with the feedback timeout, where the node goes safe and keeps its heartbeat.
+The node keeps its own period clock: it knows T0 (the shared start time) and Ts, and the plant
+publishes each sample at the start of a period. After answering a sample the node sleeps until
+just before the next period boundary and then polls its socket, so it picks the next frame up
+within µs of its arrival without a cross-CPU wake-up (~70 µs on this VM). It sleeps only when
+the sample it answered was on time — seen arriving (an empty poll less than ``PROMPT_NS``
+before) in the first half of a period; after a sample found already queued, or late in its
+period, the next one may be close behind, so it polls at once. A plant that skips a period costs
+one period of polling; after ``SILENT_PERIODS`` without any frame the node blocks on its socket
+with the feedback timeout, where it goes safe and keeps its heartbeat.
 
-A rehearsal runs the same loop on a scratch bus: ``feed(n)`` (its scratch peer) sends the sample
-of period n at its boundary, and the loop ends before a period that would end after ``until_ns``.
+A rehearsal runs the same loop on a scratch bus: at each period boundary ``feed(k)`` (its scratch
+peer) sends sample k, as the plant would, skipping the periods the loop missed; the loop ends
+before a period that would end after ``until_ns``.
 """
 
 from __future__ import annotations
@@ -18,11 +21,12 @@ import os
 import time
 from collections.abc import Callable
 
-from emulator.runtime.node import ServedNode
+from emulator.runtime.node import ServedNode, period_ns
 from emulator.runtime.realtime import monotonic_ns
 
 POLL_GUARD_NS = 8_000  # wake this long before a sample is due, then poll for it (it arrives ~13 µs after)
-SILENT_PERIODS = 2  # no frame for this many periods: stop polling, block on the socket
+PROMPT_NS = 20_000  # a frame fetched this soon after an empty poll arrived then: its arrival time is known
+SILENT_PERIODS = 3  # no frame for this long: stop polling, block on the socket
 
 
 def serve(
@@ -44,18 +48,21 @@ def serve(
     on_frame = node.on_frame
     mono = monotonic_ns
     sleep = time.sleep
-    period = int(round(node.Ts * 1e9))
+    period = period_ns(node)
     half = period // 2
+    silent = SILENT_PERIODS * period
     status_ns = int(node.status_frame.period_s * 1e9)
     ppid = os.getppid()
     served = -1  # the period whose sample was answered last
     fed = -1
-    last_rx = last_status = mono()
+    last_rx = last_status = last_empty = mono()
 
-    def period_of(t_ns: int) -> int:
-        """The period a sample received at t_ns answers: a late one (second half) the one before."""
+    def answered(t_ns: int) -> None:
+        """Sample answered, fetched at t_ns: its period, if it was on time; else the one before."""
+        nonlocal served
         since = t_ns - t0_ns
-        return since // period - (1 if since % period >= half else 0)
+        on_time = t_ns - last_empty < PROMPT_NS and since % period < half
+        served = since // period - (0 if on_time else 1)
 
     def ended() -> str | None:
         if node.stop_requested:
@@ -67,9 +74,11 @@ def serve(
     while True:
         msg = recv(0.0)
         now = mono()
-        if msg is not None:
+        if msg is None:
+            last_empty = now
+        else:
             if on_frame(msg, now):
-                served = period_of(now)
+                answered(now)
             last_rx = now
             if (why := ended()) is not None:
                 return why
@@ -80,16 +89,15 @@ def serve(
             return "rehearsed"
         if due - now > POLL_GUARD_NS:
             sleep((due - now - POLL_GUARD_NS) * 1e-9)
-        elif feed is not None and fed < nxt:
-            if now >= due:
-                feed(nxt)
+        elif feed is not None:
+            if now >= due and fed < nxt:  # the scratch plant publishes sample k at this boundary
                 fed = nxt
-        elif now - last_rx >= SILENT_PERIODS * period:
+                feed(node.last_k + 1)
+        elif now - last_rx >= silent:
             msg = recv(feedback_timeout_s)
             now = mono()
-            if msg is not None:
-                if on_frame(msg, now):
-                    served = period_of(now)
+            if msg is not None:  # woken by it: when it arrived is not known to the µs
+                on_frame(msg, now)
                 last_rx = now
             else:
                 node.on_silence()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import cantools
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -116,3 +117,32 @@ def test_non_byte_aligned_dbc_fails_loudly(tmp_path: Path, old: str, new: str, w
 def test_seq_unwrap_recovers_k(k: int, back: int) -> None:
     assert seq_unwrap(k - back, k & 0xFFFF) == k
     assert frames.seq16(k) == k & 0xFFFF
+
+
+def test_states_commands_faults_and_flags_mean_what_the_dbc_says() -> None:
+    """Every enumeration equals its signals' value tables, read here by cantools itself."""
+    db = cantools.database.load_file(str(frames.DBC_PATH))
+    assert frames.ENUM_SIGNALS  # every enumeration is tied to the signals it describes
+    for kind, signals in frames.ENUM_SIGNALS.items():
+        for frame, signal in signals:
+            choices = db.get_message_by_name(frame).get_signal_by_name(signal).choices
+            assert {int(v): str(n) for v, n in choices.items()} == {m.value: m.name.lower() for m in kind}
+    # and the same words reach the people: the viz legend and the event texts, the docs
+    from viz.derived import DRIVE_STATES
+    from viz.signals import signal as declared
+
+    assert {m.value: m.name.lower() for m in frames.NodeState} == DRIVE_STATES
+    assert declared("plant", "drive_state").note == " ".join(f"{m.value} {m.name.lower()}" for m in frames.NodeState)
+    doc = (frames.DBC_PATH.parents[1] / "docs" / "interfaces.md").read_text()
+    assert "Node states: " + ", ".join(f"{m.value} {m.name.lower()}" for m in frames.NodeState) in doc
+
+
+def test_a_dbc_whose_value_table_drifts_from_the_code_is_refused(tmp_path: Path) -> None:
+    text = frames.DBC_PATH.read_text()
+    old = 'VAL_ 1793 State 0 "init" 1 "ready" 2 "running" 3 "safe" 4 "fault" 5 "stopped" ;'
+    assert old in text
+    bad = tmp_path / "drift.dbc"
+    bad.write_text(text.replace(old, old.replace('4 "fault"', '4 "disabled"'), 1))
+    db, _ = load_frames(bad)
+    with pytest.raises(DbcLayoutError, match=r"PlantStatus\.State"):
+        frames.check_enums(db)

@@ -242,3 +242,24 @@ def test_filters_like_python_can(channel: str) -> None:
             tx.send(can.Message(arbitration_id=fid, is_extended_id=False, data=b"x"))
         assert [rx.recv(1.0).arbitration_id for _ in range(2)] == [0x111, 0x11F]
         assert rx.recv(0.05) is None
+
+
+def test_a_filtered_node_is_never_sent_what_it_would_drop(channel: str) -> None:
+    """Filters work at the sender, as CAN_RAW_FILTER does in the kernel: 100 frames a filtered node
+    does not accept never fill its 10-datagram queue, and what it accepts still gets through;
+    a node that changes its filters is sent the new selection after the senders' next rescan."""
+    only = [{"can_id": 0x701, "can_mask": 0x7FF, "extended": False}]
+    with UnixCanBus(channel, can_filters=only) as host, UnixCanBus(channel) as tx:
+        tx.refresh_peers()
+        for i in range(100):
+            tx.send(can.Message(arbitration_id=0x110, is_extended_id=False, data=bytes([i])))
+        tx.send(can.Message(arbitration_id=0x701, is_extended_id=False, data=b"hb"))
+        tx.send(can.Message(arbitration_id=0x701, is_extended_id=True, data=b"ext"))  # another kind
+        assert tx.tx_dropped == 0  # nothing was queued to be refused
+        got = host.recv(1.0)
+        assert (got.arbitration_id, bytes(got.data)) == (0x701, b"hb") and host.recv(0.05) is None
+        host.set_filters([{"can_id": 0x110, "can_mask": 0x7FF}])
+        tx.refresh_peers()
+        tx.send(can.Message(arbitration_id=0x110, is_extended_id=False, data=b"now"))
+        assert bytes(host.recv(1.0).data) == b"now"
+    assert not list(channel_folder(channel).glob("*.filters"))  # withdrawn at shutdown

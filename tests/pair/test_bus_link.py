@@ -92,3 +92,26 @@ def test_run_control_start_enable_stop_over_the_bus(tmp_path):
     assert "re-enabled by host" in events
     recorded, replayed = replay_signals(run_dir)
     assert compare_runs(recorded, replayed, [*COMPARED, "drive_state"]) == {c: 0 for c in [*COMPARED, "drive_state"]}
+
+
+def test_lockstep_has_the_hosts_re_enable_policy_and_a_replay_has_the_records():
+    """Corrupted sequence counters make the controller skip samples and trip the watchdog (deterministic
+    in lockstep). With drive.host_reenable_ms the lockstep host sends Enable that long after the trip
+    (rounded to ticks) and the drive runs again at its next command; without it, it stays tripped."""
+    import numpy as np
+
+    from emulator.run.lockstep import lockstep_signals
+    from emulator.run.scenario import load_scenario
+
+    faults = {"faults.corrupt_probability": 0.01, "faults.corrupt_kinds": ["bad_counter"], "duration": 0.3}
+    with_host = lockstep_signals(load_scenario("paper_dist", {**faults, "drive.host_reenable_ms": 20.0}))
+    alone = lockstep_signals(load_scenario("paper_dist", {**faults, "drive.host_reenable_ms": None}))
+    for sig in (with_host, alone):
+        ds = sig["drive_state"]
+        trip = int(np.argmax(ds == 3))
+        assert trip > 0 and ds[trip - 1] == 2
+    trip = int(np.argmax(with_host["drive_state"] == 3))
+    back = trip + int(np.argmax(with_host["drive_state"][trip:] == 2))
+    assert 200 <= back - trip <= 200 + 3  # 20 ms = 200 ticks, then the Enable and a fresh command
+    assert set(alone["drive_state"][trip:]) <= {3, 4}  # nobody re-enables it
+    np.testing.assert_array_equal(with_host["w"][:trip], alone["w"][:trip])  # the same run until then

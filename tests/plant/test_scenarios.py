@@ -83,6 +83,11 @@ def test_cli_bad_input_exit_2_one_line(tmp_path):
     assert p.stderr.strip().count("\n") == 0 and not (tmp_path / "runs2").exists()  # nothing half-written
     p = cli("run", "paper_dist", "--set", "drive.Vdc=-5")
     assert p.returncode == 2 and "drive.Vdc: Input should be greater than 0" in p.stderr
+    for text in ("", "# only a comment\n", "---\n"):  # an empty file is not the defaults
+        (tmp_path / "empty.yaml").write_text(text)
+        p = cli("run", str(tmp_path / "empty.yaml"), "--out", str(tmp_path / "runs3"))
+        assert p.returncode == 2 and p.stderr.strip() == f"pmsm-hil: {tmp_path / 'empty.yaml'}: the file is empty; a scenario is a mapping of keys (see scenarios/paper_dist.yaml)"
+        assert not (tmp_path / "runs3").exists()
 
 
 def test_cli_help_explains():

@@ -105,3 +105,12 @@ def test_bus_rates_from_cumulative_counters() -> None:
     assert load.k == 799
     assert abs(load.value - 100.0 * (10000.0 + tx) * BITS_PER_FRAME / 1e6) < 1e-6
     assert not BusRates(synth.CTRL_COLUMNS, "ctrl").active
+
+
+def test_the_docs_ring_table_is_the_declarations() -> None:
+    from pathlib import Path
+
+    from viz.signals import markdown_table
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "interfaces.md").read_text()
+    assert markdown_table() in doc
