@@ -71,6 +71,10 @@ def _snapshot() -> tuple[dict[int, list[int]], dict[int, str], str]:
     return threads, irqs, wq
 
 
+def _gone(pids: set[int]) -> set[int]:
+    return {pid for pid in pids if not Path(f"/proc/{pid}").exists()}
+
+
 def _same_where_both_exist(a, b) -> None:
     """Kernel threads and IRQs may come and go; the ones present in both must be unchanged."""
     for i in (0, 1):
@@ -80,13 +84,28 @@ def _same_where_both_exist(a, b) -> None:
     assert a[2] == b[2]
 
 
+@pytest.fixture
+def kthreadd_on_every_cpu():
+    """kthreadd (pid 2) allowed on every CPU for the test, as on a machine booted without isolcpus,
+    so there is a movable kernel thread to move even where the machine's own set-up (or a run that
+    was killed before it could restore) left it elsewhere; its affinity is put back afterwards."""
+    old = os.sched_getaffinity(2)
+    os.sched_setaffinity(2, CPUS)
+    yield 2
+    os.sched_setaffinity(2, old)
+
+
 @needs_root_and_two_cpus
-def test_isolation_moves_every_movable_kernel_thread_and_irq_and_restores_them():
+def test_isolation_moves_every_movable_kernel_thread_and_irq_and_restores_them(kthreadd_on_every_cpu):
     cpu, others = CPUS[-1], CPUS[:-1]
     before = _snapshot()
+    movable = {pid for pid, cpus in before[0].items()
+               if cpu in cpus and len(cpus) > 1
+               and not (iso_mod.kernel_thread_flags(pid) or 0) & iso_mod.PF_NO_SETAFFINITY}  # fmt: skip
     iso = iso_mod.isolate_cpu(cpu, others)
     try:
-        assert iso.threads, "a Linux machine has unbound kernel threads (kthreadd at least)"
+        assert kthreadd_on_every_cpu in {pid for pid, _comm, _old in iso.threads}
+        assert movable <= {pid for pid, _comm, _old in iso.threads} | _gone(movable)
         for pid, _comm, _old in iso.threads:
             now = _allowed_list(pid)
             assert now is None or cpu not in now  # None: exited meanwhile
@@ -128,7 +147,7 @@ def test_without_privilege_nothing_moves_and_the_refusals_are_counted(tmp_path):
 
 
 @needs_root_and_two_cpus
-def test_a_run_isolates_the_plant_cpu_while_it_runs_and_restores_it_after_ctrl_c(tmp_path):
+def test_a_run_isolates_the_plant_cpu_while_it_runs_and_restores_it_after_ctrl_c(tmp_path, kthreadd_on_every_cpu):
     before = _snapshot()
     p, out_dir = _start(tmp_path, "paper_dist", "--duration", "20", "--viz", "off", "--channel", channel(),
                         "--interface", "unixcan")  # fmt: skip
@@ -143,7 +162,7 @@ def test_a_run_isolates_the_plant_cpu_while_it_runs_and_restores_it_after_ctrl_c
                       if plant_cpu in cpus and len(cpus) > 1
                       and not (iso_mod.kernel_thread_flags(pid) or 0) & iso_mod.PF_NO_SETAFFINITY}  # fmt: skip
     still = [pid for pid in movable_before if pid in during[0] and plant_cpu in during[0][pid]]
-    assert movable_before and not still
+    assert kthreadd_on_every_cpu in movable_before and not still
     _same_where_both_exist(before, _snapshot())
     timing = json.loads((run_dir / "timing.json").read_text())
     assert timing["isolation"]["cpu"] == plant_cpu
