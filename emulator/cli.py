@@ -6,6 +6,7 @@
     pmsm-hil view RUN_DIR         open the run's recording.rrd in the Rerun viewer
     pmsm-hil complexity           measured cost of each controller beside the paper's table
     pmsm-hil check SCENARIO       validate a scenario file and print it resolved, gains with units
+    pmsm-hil doctor               undo what a killed run left (CPU isolation, shared memory)
     pmsm-hil bench [--gains …] [--scenarios …] [--controllers …] [--realtime] [--workers N] [--out DIR]
                                   the paper's benchmark: every controller × gain set × scenario, a report
 
@@ -54,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--bus-log", default="blf", metavar="FORMATS",
                    help="traffic log formats, comma-separated: blf (default), asc, log (candump -l)")  # fmt: skip
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--fail-on-faults", choices=("auto", "always", "never"), default="auto",
+                   help="exit 1 for a run completed with faults: auto (default) when a real-time run has one "
+                        "beyond its threshold, always, or never (see the README's exit statuses)")  # fmt: skip
 
     rp = sub.add_parser("replay", help="replay a real-time run in lockstep and compare bit for bit")
     rp.add_argument("run_dir", type=Path)
@@ -80,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-recording", action="store_true", help="skip comparison.rrd")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    sub.add_parser("doctor", help="find and undo what a killed run left: CPU isolation, shared memory")
+
     ck = sub.add_parser("check", help="validate a scenario and print it fully resolved")
     ck.add_argument("scenario")
     ck.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
@@ -104,6 +110,8 @@ def _yaml_value(text: str):
 def _overrides(args: argparse.Namespace) -> dict:
     import yaml
 
+    from firmware_model.yaml_io import yaml_problem
+
     ov: dict = {}
     for item in args.set:
         if "=" not in item:
@@ -112,7 +120,7 @@ def _overrides(args: argparse.Namespace) -> dict:
         try:
             ov[key.strip()] = _yaml_value(val)
         except yaml.YAMLError as exc:
-            raise ScenarioError(f"--set {item}: the value is not valid YAML ({getattr(exc, 'problem', exc)})") from None
+            raise ScenarioError(f"--set {item}: {yaml_problem(exc)}") from None
     if args.controller:
         ov["controller.name"] = args.controller
     if getattr(args, "gains", None):
@@ -135,7 +143,8 @@ def _gains_spec(value: str) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from emulator.run.orchestrator import BadInput, RunOptions, run
+    from emulator.run.orchestrator import EXIT_OUTPUT, BadInput, RunOptions, run
+    from emulator.run.runfolder import OutputError
 
     sc = load_scenario(args.scenario, _overrides(args))
     logs = tuple(f.strip() for f in args.bus_log.split(",") if f.strip())
@@ -143,16 +152,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     if bad or not logs:
         raise ScenarioError(f"--bus-log {args.bus_log}: allowed formats are blf, asc, log (comma-separated)")
     opts = RunOptions(interface=args.interface, channel=args.channel, lockstep=args.lockstep, viz=args.viz,
-                      out=args.out, progress=not args.quiet, bus_logs=logs)  # fmt: skip
+                      out=args.out, progress=not args.quiet, bus_logs=logs, fail_on_faults=args.fail_on_faults)  # fmt: skip
     try:
         out = run(sc, opts)
     except BadInput as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
         return 2
+    except OutputError as exc:
+        print(f"pmsm-hil: {exc}", file=sys.stderr)
+        return EXIT_OUTPUT
     print(out.summary.get("console", ""))
     print(f"run folder: {out.run_dir}")
     if out.status:
         print(f"pmsm-hil: {out.message}", file=sys.stderr)
+    else:
+        print(f"status: {out.message}")
     return out.status
 
 
@@ -238,10 +252,21 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_doctor(args: argparse.Namespace) -> int:
+    from emulator.run.leftovers import clean_leftovers
+
+    done = clean_leftovers()
+    for line in done:
+        print(line)
+    if not done:
+        print("nothing left by a killed run (no isolation in force, no stale shared memory)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     handlers = {"run": cmd_run, "replay": cmd_replay, "view": cmd_view, "complexity": cmd_complexity,
-                "check": cmd_check, "bench": cmd_bench}  # fmt: skip
+                "check": cmd_check, "bench": cmd_bench, "doctor": cmd_doctor}  # fmt: skip
     try:
         return handlers[args.cmd](args)
     except ScenarioError as exc:

@@ -19,12 +19,15 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import can
 
 from canbus import frames
+from canbus.auth import RunControlGuard
+from canbus.e2e import SequenceWindow
 from canbus.frames import CommandFlag, FaultBit, NodeState, RunCommand
 from firmware_model.factory import make_controller
 from firmware_model.qformats import Q_I, Q_W
@@ -109,6 +112,9 @@ class ControllerNode:
         stall = config.stall
         self.stall_at_k = round(stall[0] / self.Ts) if stall else -1
         self.stall_s = stall[1] if stall else 0.0
+        # the process's stop signal (the node runner sets it): an injected stall longer than the
+        # run still ends when the host stops the process, and the report is written
+        self.abort: Callable[[], bool] = lambda: False
         # state
         self.state = NodeState.READY
         self.plant_state: int | None = None  # PlantStatus.State, as last received
@@ -123,12 +129,15 @@ class ControllerNode:
         self.rx_frames = 0
         self.rx_by_id: dict[int, int] = {}
         self.tx_errors = 0
-        self.stale_samples = 0
+        # end-to-end checks of the two feedback streams' sequence (canbus/e2e.py)
+        self.speed_seq = SequenceWindow()
+        self.current_seq = SequenceWindow()
         self.feedback_timeouts = 0
         self.rx_left_at_stop = 0  # frames still queued when the run stopped (never processed)
         self.rx_left_by_id: dict[str, int] = {}  # the same, by CAN ID
         self.status_counter = 0
         self.stop_requested = False
+        self.run_control = RunControlGuard()  # the runner gives it the run key (canbus/auth.py)
         self.t0_ns = 0
         self.events: list[tuple[int, str]] = []
 
@@ -168,9 +177,8 @@ class ControllerNode:
             if self.replay is not None:  # a replay takes its samples from the record (replay_sample)
                 return False
             seq, w_raw, _angle = self._speed.struct.unpack_from(msg.data)
-            k = frames.seq_unwrap(self.last_k, seq) if self.last_k >= 0 else seq
-            if k <= self.last_k:
-                self.stale_samples += 1
+            k = self.speed_seq.accept(seq)  # -1: stale, or a jump no real stream makes (counted)
+            if k < 0:
                 return False
             if self.cur_k != k:
                 self.missing_current += 1
@@ -180,9 +188,8 @@ class ControllerNode:
                 self._bad()
                 return False
             seq, _id_raw, iq_raw, _state, _flags = self._cur.struct.unpack_from(msg.data)
-            ref = self.cur_k if self.cur_k >= 0 else self.last_k
-            k = frames.seq_unwrap(ref, seq) if ref >= 0 else seq
-            if k > self.cur_k:
+            k = self.current_seq.accept(seq)
+            if k >= 0:
                 self.cur_k = k
                 self.iq_q16 = iq_raw << self.iq_shift
         elif fid == frames.PLANT_STATUS.frame_id:
@@ -190,7 +197,7 @@ class ControllerNode:
                 self.plant_state = msg.data[0]
                 self.last_plant_status_ns = t_recv_ns
         elif fid == frames.RUN_CONTROL.frame_id:
-            if msg.dlc >= 1 and msg.data[0] == RunCommand.STOP:
+            if self.run_control.accept(msg.data, msg.dlc) and msg.data[0] == RunCommand.STOP:
                 self.stop_requested = True
         else:
             self._bad()
@@ -217,7 +224,9 @@ class ControllerNode:
         if k == self.stall_at_k:  # injected fault: the firmware hangs (e.g. a flash erase)
             self.events.append((k, f"injected controller stall {self.stall_s * 1e3:g} ms"))
             self.faults |= int(FaultBit.STALLED)
-            time.sleep(self.stall_s)
+            end = time.monotonic() + self.stall_s
+            while time.monotonic() < end and not self.abort():  # a stop signal ends the hang
+                time.sleep(min(0.01, max(0.0, end - time.monotonic())))
         if self.state != _RUNNING:
             self.state = NodeState.RUNNING
             self.faults &= ~int(FaultBit.FEEDBACK_TIMEOUT)
@@ -244,7 +253,8 @@ class ControllerNode:
         row += [v * s for v, s in zip(self.ctrl.telemetry(), self._tele_scale, strict=True)]
         t_recv_us = (t_recv_ns - t0) * 1e-3 if t0 else 0.0
         t_send_us = (t_send - t0) * 1e-3 if t0 else 0.0
-        row += [sat, t_recv_us, t_send_us, t_send_us - t_recv_us, self.feedback_timeouts, self.rx_bad]
+        rejected = self.rx_bad + self.speed_seq.out_of_window + self.current_seq.out_of_window
+        row += [sat, t_recv_us, t_send_us, t_send_us - t_recv_us, self.feedback_timeouts, rejected]
         self.ring.write_row(k, row)
 
     def _send(self, msg: can.Message, k: int) -> None:
@@ -281,6 +291,11 @@ class ControllerNode:
             self.feedback_timeouts += 1
             self.events.append((self.last_k, "feedback timeout -> safe"))
 
+    @property
+    def stale_samples(self) -> int:
+        """SpeedFeedback frames at or behind the newest sample answered (duplicates, reordered)."""
+        return self.speed_seq.stale
+
     def counters(self) -> dict[str, Any]:
         inj = self.injector
         sat_counts = getattr(self.ctrl, "sat_counts", None)
@@ -291,6 +306,9 @@ class ControllerNode:
             "rx_bad": self.rx_bad,
             "missing_current_feedback": self.missing_current,
             "stale_samples": self.stale_samples,
+            "rx_run_control_rejected": self.run_control.rejected,
+            "sequence_checks": {"SpeedFeedback": self.speed_seq.counters(),
+                                "CurrentFeedback": self.current_seq.counters()},
             "feedback_timeouts": self.feedback_timeouts,
             "rx_left_at_stop": self.rx_left_at_stop,
             "rx_left_at_stop_by_id": dict(self.rx_left_by_id),

@@ -20,7 +20,9 @@ from firmware_model.laws import CONTROLLER_NAMES, LAWS, law_params
 __all__ = ["CONTROLLER_NAMES", "LAWS", "Design", "default_gains", "reference_segments", "resolve", "validate_gains"]
 
 ESO_DEFAULTS: dict[str, object] = {"enabled": True, "bandwidth": 1000.0, "input": "measured"}
-ESO_BANDWIDTH_RANGE: tuple[float, float] = (1.0, 20000.0)
+ESO_BANDWIDTH_RANGE: tuple[float, float] = (1.0, 20000.0)  # observer bandwidth [rad/s]
+I_MAX_RANGE_A: tuple[float, float] = (0.01, 100.0)  # iq* clamp [A]: iq* is Q16 (±32768 A); 100 A keeps every term far from it
+CHI_RANGE: tuple[float, float] = (1.0, 1.0e6)  # χ = 3pψf/(2J) [rad/s² per A]: the Q formats of the laws hold this span
 ESO_INPUTS: tuple[str, ...] = ("measured", "command")
 MOTOR_KEYS: tuple[str, ...] = ("R", "L", "psi_f", "p", "J", "B")
 
@@ -86,8 +88,8 @@ def resolve(name: str, controller_cfg: dict | None, motor_cfg: dict, Ts: float, 
     if not 1e-6 <= Ts <= 1e-2:
         raise ValueError(f"Ts must be in [1e-6, 1e-2] s, got {Ts}")
     i_max = _num(i_max, "i_max")
-    if not 0.01 <= i_max <= 100.0:  # iq* is Q16 (±32768 A); 100 A keeps every term far from it
-        raise ValueError(f"i_max must be in [0.01, 100] A, got {i_max}")
+    if not I_MAX_RANGE_A[0] <= i_max <= I_MAX_RANGE_A[1]:
+        raise ValueError(f"i_max must be in [{I_MAX_RANGE_A[0]:g}, {I_MAX_RANGE_A[1]:g}] A, got {i_max}")
     if not isinstance(motor_cfg, dict):
         raise ValueError("motor_cfg must be a dict with keys " + ", ".join(MOTOR_KEYS))
     missing = [k for k in MOTOR_KEYS if k not in motor_cfg]
@@ -98,8 +100,8 @@ def resolve(name: str, controller_cfg: dict | None, motor_cfg: dict, Ts: float, 
         if motor[k] <= 0.0:
             raise ValueError(f"motor_cfg[{k!r}] must be > 0, got {motor[k]}")
     chi = 3.0 * motor["p"] * motor["psi_f"] / (2.0 * motor["J"])
-    if not 1.0 <= chi <= 1.0e6:
-        raise ValueError(f"χ = 3pψf/(2J) = {chi:.4g} rad/s²/A is outside the supported [1, 1e6]")
+    if not CHI_RANGE[0] <= chi <= CHI_RANGE[1]:
+        raise ValueError(f"χ = 3pψf/(2J) = {chi:.4g} rad/s²/A is outside the supported [{CHI_RANGE[0]:g}, {CHI_RANGE[1]:g}]")
 
     gains, source = resolve_gains(name, cfg.get("gains"))
 

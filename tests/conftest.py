@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -26,3 +29,14 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
         timeout=timeout,
         cwd=REPO,
     )
+
+
+@pytest.fixture
+def kthreadd_on_every_cpu():
+    """kthreadd (pid 2) allowed on every CPU for the test, as on a machine booted without isolcpus,
+    so there is a movable kernel thread to move even where the machine's own set-up (or a run that
+    was killed before it could restore) left it elsewhere; its affinity is put back afterwards."""
+    old = os.sched_getaffinity(2)
+    os.sched_setaffinity(2, sorted(os.sched_getaffinity(0)))
+    yield 2
+    os.sched_setaffinity(2, old)

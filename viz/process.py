@@ -322,6 +322,8 @@ def move_recording(src: Path, dst: Path) -> int:
     try:
         shutil.move(str(src), str(dst))
     except OSError as exc:
+        # a full disk: the partial copy goes, so that the run's smaller files still fit
+        dst.unlink(missing_ok=True)
         print(f"viz: cannot move the recording {src} -> {dst}: {exc}", file=sys.stderr, flush=True)
         return 1
     return 0
@@ -397,8 +399,8 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m viz.process``."""
     # first thing: a Ctrl-C during the (slow) import of rerun must still end in a valid recording
-    signal.signal(signal.SIGINT, _STOP)
-    signal.signal(signal.SIGTERM, _STOP)
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGTERM also when the run's host dies
+        signal.signal(s, _STOP)
     args = _parse(argv)
     where = lower_priority(args.cpu)
     if args.mode == "off":

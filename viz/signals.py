@@ -139,7 +139,7 @@ CONTROLLER_TAIL: tuple[Signal, ...] = (
     _S("exec_us", "µs", "/timing/ctrl/exec_us", "controller execution, rx to send", "spiky", stored="ctrl_exec_us"),
     _S("feedback_timeouts", "count", "/timing/misses/ctrl/feedback_timeouts", "feedback timeouts", "step",
        stored="ctrl_feedback_timeouts"),
-    _S("rx_bad", "count", "/bus/dropped/ctrl_rx_bad", "controller rx bad frames", "step", stored="ctrl_rx_bad"),
+    _S("rx_bad", "count", "/bus/dropped/ctrl_rx_bad", "controller rx rejected frames (malformed, or out of the sequence window)", "step", stored="ctrl_rx_bad"),
 )
 CONTROLLER_SIGNALS: tuple[Signal, ...] = CONTROLLER_BASE + CONTROLLER_FIELDS + CONTROLLER_TAIL
 

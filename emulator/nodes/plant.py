@@ -19,6 +19,7 @@ from typing import Any
 import can
 
 from canbus import frames
+from canbus.auth import RunControlGuard
 from canbus.frames import DriveFlag, FaultBit, NodeState, RunCommand
 from emulator.physics import kernel
 from emulator.physics.kernel import PHYS_COLUMNS
@@ -106,6 +107,7 @@ class PlantNode:
         self.final_drive_state: int | None = None
         self.safe_since = -1
         self.reenable_requested = False
+        self.run_control = RunControlGuard()  # the runner gives it the run key (canbus/auth.py)
         self.faults = 0
         self._status_now = False  # the state changed: PlantStatus goes out this tick
         self.events: list[tuple[int, str]] = []  # (tick, text): watchdog trips, re-enables, ...
@@ -117,8 +119,12 @@ class PlantNode:
         self.rx_run_control = 0
         self.tx_status_frames = 0
         self.rx_frames = 0
-        self.rx_bad = 0
-        self.rx_unknown = 0
+        self.rx_bad = 0  # every frame refused (the sum of the kinds below)
+        self.rx_unknown = 0  # IDs no node of the run sends
+        self.rx_malformed = 0  # CurrentCommand with a wrong length or an extended ID
+        self.rx_cmd_future = 0  # CurrentCommand for a sample not yet published: no real controller sends it
+        self.rx_cmd_ancient = 0  # CurrentCommand older than CMD_MEMORY ticks: too late to use
+        self.rx_impostor = 0  # frames with the plant's own IDs: another node speaking as the plant
         self.rx_stale = 0
         self.status_counter = 0
         self.tx_errors = 0
@@ -242,12 +248,17 @@ class PlantNode:
                 self.rx_cmd_frames += 1
                 if msg.dlc != self._cmd.dlc or msg.is_extended_id:
                     self.rx_bad += 1
+                    self.rx_malformed += 1
                     self.faults |= _MALFORMED
                     continue
                 seq, iq_raw, _flags, _sat = unpack(msg.data)
                 kc = frames.seq_unwrap(target, seq)
                 if kc > k or kc < 0 or kc <= k - CMD_MEMORY:  # future or ancient sample: corrupt counter
                     self.rx_bad += 1
+                    if kc > k or kc < 0:
+                        self.rx_cmd_future += 1
+                    else:
+                        self.rx_cmd_ancient += 1
                     self.faults |= _MALFORMED
                     continue
                 if kc in self.cmds or kc <= self.cmd_seq:
@@ -269,10 +280,11 @@ class PlantNode:
             self.last_ctrl_status_k = k
         elif fid == frames.RUN_CONTROL.frame_id:
             self.rx_run_control += 1
-            if msg.dlc >= 1:
+            if self.run_control.accept(msg.data, msg.dlc):
                 self._run_control(k, msg.data[0])
         elif fid in (frames.SPEED_FEEDBACK.frame_id, frames.CURRENT_FEEDBACK.frame_id, self._pst.frame_id):
             self.rx_bad += 1  # another node speaking with the plant's IDs
+            self.rx_impostor += 1
         else:
             self.rx_unknown += 1
             self.rx_bad += 1
@@ -394,8 +406,13 @@ class PlantNode:
             "rx_frames": self.rx_frames,
             "rx_bad": self.rx_bad,
             "rx_unknown_id": self.rx_unknown,
+            "rx_malformed": self.rx_malformed,
+            "rx_cmd_future": self.rx_cmd_future,
+            "rx_cmd_ancient": self.rx_cmd_ancient,
+            "rx_impostor": self.rx_impostor,
             "rx_stale_or_duplicate": self.rx_stale,
             "rx_run_control": self.rx_run_control,
+            "rx_run_control_rejected": self.run_control.rejected,
             "tx_status_frames": self.tx_status_frames,
             "tx_errors": self.tx_errors,
             "tx_dropped": getattr(self.bus, "tx_dropped", 0),

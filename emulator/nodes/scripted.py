@@ -16,6 +16,7 @@ from typing import Any
 import can
 
 from canbus import frames
+from canbus.auth import RunControlGuard
 from canbus.frames import NodeState, RunCommand
 from viz.signals import controller_columns
 
@@ -50,6 +51,7 @@ class ScriptedSource:
         self.status_counter = 0
         self.state = NodeState.READY
         self.stop_requested = False
+        self.run_control = RunControlGuard()  # the runner gives it the run key (canbus/auth.py)
         self._cmd = frames.CURRENT_COMMAND
         self._speed = frames.SPEED_FEEDBACK
         self._status = frames.CONTROLLER_STATUS
@@ -81,7 +83,7 @@ class ScriptedSource:
     def on_frame(self, msg: can.Message, t_recv_ns: int) -> bool:
         fid = msg.arbitration_id
         if fid == frames.RUN_CONTROL.frame_id:
-            if msg.dlc and msg.data[0] == RunCommand.STOP:
+            if self.run_control.accept(msg.data, msg.dlc) and msg.data[0] == RunCommand.STOP:
                 self.stop_requested = True
             return False
         if fid != self._speed.frame_id or msg.dlc != self._speed.dlc:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from emulator.run.adapt import faults_active, load_steps
-from emulator.run.runfolder import controller_timing, merge_signals, write_json, write_signals
+from emulator.run.runfolder import artifact, controller_timing, merge_signals, write_json, write_signals
 from emulator.run.scenario import Scenario
 
 
@@ -45,36 +45,51 @@ def collect_run(
     wall_s: float,
     bus_logs: tuple[str, ...] = ("blf",),
     t0_wall: float = 0.0,
+    fail_on_faults: str = "auto",
 ) -> dict[str, Any]:
-    """Write every file of the run folder from what was recorded; returns the summary data."""
+    """Write every file of the run folder from what was recorded; returns the summary data
+    (``verdict``: the run's :class:`~emulator.analysis.verdict.Verdict`)."""
     from emulator.analysis.report import format_console_summary, format_summary_md
+    from emulator.analysis.verdict import judge
 
     _, p_rows, _ = plant_ring.read_since(0)
     _, c_rows, _ = ctrl_ring.read_since(0)
     sig = merge_signals(list(plant_ring.columns), np.asarray(p_rows), list(ctrl_ring.columns), np.asarray(c_rows))
     n = len(p_rows)
-    write_signals(run_dir / "signals.parquet", sig)
+    verdict = judge(status, sig, reports, n_expected=sc.n_ticks, faults_injected=faults_active(sc), lockstep=lockstep,
+                    policy=fail_on_faults)  # fmt: skip
+    problems: list[str] = []  # files that could not be written (a full disk): the run says so
+    with artifact(run_dir / "signals.parquet", problems):
+        write_signals(run_dir / "signals.parquet", sig)
     metrics = _metrics(sig, sc, n)
-    write_json(run_dir / "metrics.json", _clean(metrics))
+    with artifact(run_dir / "metrics.json", problems):
+        write_json(run_dir / "metrics.json", _clean(metrics))
     timing = _timing(sig, sc, n, lockstep, reports)
-    write_json(run_dir / "timing.json", _clean(timing))
+    timing["verdict"] = verdict.as_dict()
+    with artifact(run_dir / "timing.json", problems):
+        write_json(run_dir / "timing.json", _clean(timing))
     frames = flog.read()
     if not faults_active(sc) and n:
         frames = _with_feedback_frames(frames, sig, sc.control_period, lockstep)
-    bus = _bus_traffic(run_dir, sc, frames, n, bus_choice, bus_logs, t0_wall)
+    bus = _bus_traffic(run_dir, sc, frames, n, bus_choice, bus_logs, t0_wall, problems)
     faults = {
         "plant": reports.get("plant", {}).get("counters", {}),
         "controller": reports.get("ctrl", {}).get("counters", {}),
         "exit_codes": reports.get("exit_codes", {}),
         "host": reports.get("host", {}),
-        "status": {"code": status[0], "message": status[1]},
+        "status": verdict.as_dict(),
     }
-    write_json(run_dir / "faults.json", _clean({**faults, "bus": bus}))
-    extra = {"bus": bus, "wall_s": wall_s, "lockstep": lockstep, "ticks": n, "status": status[1]}
+    with artifact(run_dir / "faults.json", problems):
+        write_json(run_dir / "faults.json", _clean({**faults, "bus": bus}))
+    extra = {"bus": bus, "wall_s": wall_s, "lockstep": lockstep, "ticks": n, "status": verdict.message}
+    if problems:
+        extra["status"] = f"failed: not written: {'; '.join(problems)}; {verdict.message}"
     args = (sc.name, sc.controller.name, _clean(metrics), _clean(_timing_only(timing)), _clean(faults), _clean(extra))
-    (run_dir / "summary.md").write_text(format_summary_md(*args), encoding="utf-8")
+    with artifact(run_dir / "summary.md", problems):
+        (run_dir / "summary.md").write_text(format_summary_md(*args), encoding="utf-8")
     console = format_console_summary(*args) + _console_notes(sc, reports, bus)
-    return {"console": console, "metrics": metrics, "timing": timing, "faults": faults, "bus": bus}
+    return {"console": console, "metrics": metrics, "timing": timing, "faults": faults, "bus": bus,
+            "not_written": problems, "verdict": verdict}  # fmt: skip
 
 
 def _metrics(sig: dict[str, np.ndarray], sc: Scenario, n: int) -> dict[str, Any]:
@@ -144,7 +159,7 @@ def _timing(sig: dict[str, np.ndarray], sc: Scenario, n: int, lockstep: bool, re
 
 
 def _bus_traffic(run_dir: Path, sc: Scenario, frames: np.ndarray, n: int, bus_choice: dict[str, Any],
-                 bus_logs: tuple[str, ...], t0_wall: float) -> dict[str, Any]:  # fmt: skip
+                 bus_logs: tuple[str, ...], t0_wall: float, problems: list[str]) -> dict[str, Any]:  # fmt: skip
     """bus.blf (and .asc, .log) from the plant's bus trace; the bus load at the scenario's bitrate."""
     bus: dict[str, Any] = {"choice": bus_choice, "frames_logged": len(frames)}
     try:
@@ -154,7 +169,8 @@ def _bus_traffic(run_dir: Path, sc: Scenario, frames: np.ndarray, n: int, bus_ch
         traffic = _to_traffic(frames)
         for fmt in bus_logs:
             channel = str(bus_choice.get("channel")) if fmt == "log" else 0
-            write_traffic(run_dir / f"bus.{fmt}", traffic, t0_wall=t0_wall, channel=channel)
+            with artifact(run_dir / f"bus.{fmt}", problems):
+                write_traffic(run_dir / f"bus.{fmt}", traffic, t0_wall=t0_wall, channel=channel)
         ids, counts = np.unique(frames["id"], return_counts=True) if len(frames) else ([], [])
         dlc = {int(i): int(frames["dlc"][frames["id"] == i].max()) for i in ids}
         bus["load"] = bus_load(

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from canbus import frames
+from canbus.auth import pack_run_control
 from canbus.bus import open_bus
 from canbus.frames import NodeState, RunCommand
 
@@ -36,8 +37,9 @@ class Heartbeats:
 class Host:
     """The host's end of the run's bus."""
 
-    def __init__(self, interface: str, channel: str | None) -> None:
+    def __init__(self, interface: str, channel: str | None, run_key: str | None = None) -> None:
         self.bus = open_bus(interface, channel, can_filters=FILTERS)
+        self.key = bytes.fromhex(run_key) if run_key else None  # signs every RunControl (canbus/auth.py)
         self.counter = 0
         self.sent: list[dict[str, Any]] = []  # RunControl frames sent: wall time, command, arg
         self.nodes = {role: Heartbeats() for role in STATUS_BY_ID.values()}
@@ -47,7 +49,7 @@ class Host:
     def send(self, command: RunCommand, arg: int = 0) -> None:
         """Send one RunControl frame (Counter +1 per frame)."""
         self.counter = (self.counter + 1) & 0xFF
-        self._spec.struct.pack_into(self._msg.data, 0, command, self.counter, arg, 0)
+        pack_run_control(self._msg.data, self.key, command, self.counter, arg)
         self.bus.send(self._msg)
         self.sent.append({"t_wall_s": time.time(), "command": command.name.lower(), "arg": arg})
 

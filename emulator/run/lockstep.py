@@ -21,6 +21,7 @@ import can
 import numpy as np
 
 from canbus import frames
+from canbus.auth import pack_run_control
 from canbus.frames import NodeState, RunCommand
 from emulator.nodes.plant import PlantNode
 from emulator.run import adapt
@@ -165,7 +166,7 @@ class LockstepHost:
             self.tripped_at = k
         elif k - self.tripped_at >= self.after:
             self.counter = (self.counter + 1) & 0xFF
-            frames.RUN_CONTROL.struct.pack_into(self.msg.data, 0, RunCommand.ENABLE, self.counter, 0, 0)
+            pack_run_control(self.msg.data, None, RunCommand.ENABLE, self.counter, 0)  # one process: no key
             self.bus.send(self.msg)
             self.tripped_at = None
 

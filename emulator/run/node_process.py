@@ -1,7 +1,7 @@
-"""The entry of every node process: ``python -m emulator.run.node_process KIND --spec JSON``.
+"""The entry of every node process: ``python -m emulator.run.node_process KIND --spec FILE``.
 
 KIND is ``plant``, ``controller`` or ``scripted`` (the controller's stand-in for plant-alone runs).
-The spec (written by the host, emulator/run/orchestrator.py) holds the process's
+The spec (a JSON file written by the host, emulator/run/orchestrator.py) holds the process's
 :class:`~emulator.runtime.runner.NodeSpec` (``io``), the node's configuration (``config``: what
 emulator/run/adapt.py made of the scenario, so the process never parses a scenario and the plant
 never loads the firmware) and its fault injection (``faults``). The node is built here; its life
@@ -74,9 +74,10 @@ def make_injector(faults: dict[str, Any] | None) -> Any:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="a node process of a pmsm-hil run (started by `pmsm-hil run`)")
     ap.add_argument("kind", choices=KINDS)
-    ap.add_argument("--spec", required=True, help="the run spec as JSON (written by the host)")
+    ap.add_argument("--spec", required=True, help="the node's spec: a JSON file written by the host")
     args = ap.parse_args(argv)
-    spec = json.loads(args.spec)
+    with open(args.spec, encoding="utf-8") as f:
+        spec = json.load(f)
     io = NodeSpec(**spec["io"])
     return run_node(io, builder(args.kind, spec["config"], spec["faults"]))
 

@@ -24,18 +24,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from canbus.auth import new_run_key
 from canbus.frames import NodeState, RunCommand
+from emulator.analysis.verdict import (  # noqa: F401
+    EXIT_BAD_INPUT,
+    EXIT_COMPLETED,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OUTPUT,
+)
 from emulator.run import adapt
 from emulator.run.host import Host
+from emulator.run.leftovers import clean_leftovers
 from emulator.run.node_process import node_spec_json
-from emulator.run.runfolder import make_run_dir, write_scenario
+from emulator.run.runfolder import OutputError, discard_run_dir, make_run_dir, write_scenario
 from emulator.run.scenario import Scenario
 from emulator.runtime.isolation import Isolation, isolate_cpu, restore
+from emulator.runtime.lifeline import STOP_SIGNALS, die_with_parent
 from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
 from emulator.runtime.runner import NodeSpec
 from emulator.runtime.shm import FrameLog, StartTime
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_PROCESS_DIED, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_OK, EXIT_PROCESS_DIED = EXIT_COMPLETED, EXIT_FAILED
 STOP_GRACE_S = 1.0  # after the Stop: this long to leave, then killed
 STOP_REPEAT_S = 0.1  # the Stop is sent again this often until every node has left
 START_DELAY_MS = 50  # T0 is this long after the Start: the nodes rehearse meanwhile
@@ -55,6 +65,7 @@ class RunOptions:
     quiet: bool = False
     bus_logs: tuple[str, ...] = ("blf",)  # traffic log formats: blf, asc (Vector), log (candump -l)
     controller: str = "controller"  # "scripted": the scripted source answers instead (plant-alone runs)
+    fail_on_faults: str = "auto"  # auto | always | never (emulator/analysis/verdict.py)
 
 
 @dataclass
@@ -66,14 +77,15 @@ class RunOutcome:
 
 
 class _Interrupt:
-    """SIGINT/SIGTERM → a flag (the loops and waits poll it)."""
+    """SIGINT/SIGTERM/SIGHUP → a flag (the loops and waits poll it): closing the terminal stops the
+    run like Ctrl-C, with its folder written."""
 
     def __init__(self) -> None:
         self.hit = False
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> _Interrupt:
-        for s in (signal.SIGINT, signal.SIGTERM):
+        for s in STOP_SIGNALS:
             self._old[s] = signal.signal(s, self._on)
         return self
 
@@ -86,17 +98,26 @@ class _Interrupt:
 
 
 def _spawn(kind: str, spec_json: str, log_path: Path) -> subprocess.Popen:
+    """A node process; its spec goes through a file beside its log (argv is bounded: E2BIG)."""
+    spec_path = log_path.with_name(f".{log_path.stem}.spec.json")
+    fd = os.open(spec_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)  # it holds the run key
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(spec_json)
     log = open(log_path, "w")  # noqa: SIM115 - handed to the child
     return subprocess.Popen(
-        [sys.executable, "-m", "emulator.run.node_process", kind, "--spec", spec_json],
+        [sys.executable, "-m", "emulator.run.node_process", kind, "--spec", str(spec_path)],
         stdout=log,
         stderr=subprocess.STDOUT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=die_with_parent(),
     )
 
 
-def _stop_children(procs: dict[str, subprocess.Popen], host: Host | None) -> dict[str, int | None]:
-    """Send Stop (again every 100 ms), wait ≤ 1 s, then kill: no orphan survives this function."""
+def _stop_children(procs: dict[str, subprocess.Popen], host: Host | None,
+                   stopped_by: dict[str, str]) -> dict[str, int | None]:  # fmt: skip
+    """Send Stop (again every 100 ms) and wait ≤ 1 s; then SIGTERM (a node writes its report on
+    it) and ≤ 1 s more; then SIGKILL: no orphan survives this function. ``stopped_by`` gets how
+    each node that ignored the Stop was ended."""
     deadline = time.monotonic() + STOP_GRACE_S
     next_stop = 0.0
     while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
@@ -104,10 +125,18 @@ def _stop_children(procs: dict[str, subprocess.Popen], host: Host | None) -> dic
             host.send(RunCommand.STOP)
             next_stop = time.monotonic() + STOP_REPEAT_S
         time.sleep(0.005)
-    for p in procs.values():
+    for name, p in procs.items():
+        if p.poll() is None:
+            p.terminate()
+            stopped_by[name] = f"terminated {STOP_GRACE_S:g} s after the Stop"
+    deadline = time.monotonic() + STOP_GRACE_S
+    while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    for name, p in procs.items():
         if p.poll() is None:
             p.kill()
             p.wait()
+            stopped_by[name] = f"killed {2 * STOP_GRACE_S:g} s after the Stop: its counters are lost"
     return {name: p.returncode for name, p in procs.items()}
 
 
@@ -171,8 +200,15 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     from emulator.run.collect import collect_run
 
     interface, channel, bus_choice = _open_bus_choice(sc, opts)
+    cleaned = clean_leftovers()  # a killed run's isolation and shared memory, before this run takes its own
+    for line in cleaned:
+        print(f"note: {line}", file=sys.stderr)
     run_dir = make_run_dir(opts.out, sc)
-    write_scenario(run_dir / "scenario.yaml", sc)
+    try:
+        write_scenario(run_dir / "scenario.yaml", sc)
+    except OSError as exc:
+        discard_run_dir(run_dir)
+        raise OutputError(f"{run_dir}: cannot write the run folder: {exc.strerror}") from None
     tag = f"pmsmhil-{os.getpid()}-{secrets.token_hex(3)}"
     shared = _Shared.create(tag, sc, _controller_columns(sc, opts))
     rt_cpu = pick_rt_cpu(sc.realtime.cpu)
@@ -204,20 +240,22 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
             if opts.lockstep:
                 status, message, reports = _run_lockstep(sc, shared, intr, opts)
             else:
-                host = Host(interface, channel)
-                _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, procs)
+                run_key = new_run_key()  # RunControl is accepted only from this host (canbus/auth.py)
+                host = Host(interface, channel, run_key)
+                _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, procs, run_key)
                 status, message = _supervise(sc, procs, host, shared, intr, opts, viz_log=run_dir / "viz.log"
                                              if "viz" in procs else None, on_ready=isolate)  # fmt: skip
             shared.plant_ring.close_writer()  # for a killed writer; harmless after a clean close
             shared.ctrl_ring.close_writer()
-            codes = _stop_children({k: v for k, v in procs.items() if k != "viz"}, host)
+            reports["stopped_by"] = {}
+            codes = _stop_children({k: v for k, v in procs.items() if k != "viz"}, host, reports["stopped_by"])
             if "viz" in procs:
                 _wait_viz(procs["viz"], intr)
+                reports["viz"] = _viz_report(procs["viz"], run_dir)
             if intr.hit and status == EXIT_OK:
-                status, message = (
-                    EXIT_INTERRUPTED,
-                    "interrupted (Ctrl-C): run folder written with what was measured",
-                )
+                status, message = EXIT_INTERRUPTED, "stopped by Ctrl-C, SIGTERM or SIGHUP"
+            for spec in run_dir.glob(".*.spec.json"):
+                spec.unlink()
             for name in ("plant", "ctrl"):
                 p = run_dir / f".{name}.json"
                 if p.exists():
@@ -241,17 +279,31 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
         if isolation is not None:  # after the children: nothing of the run is left on the plant's CPU
             restore(isolation)
             reports["isolation"] = isolation.report()
-        summary = collect_run(
-            run_dir, sc, shared.plant_ring, shared.ctrl_ring, shared.trace, reports=reports, bus_choice=bus_choice,
-            lockstep=opts.lockstep, status=(status, message), wall_s=time.time() - t_start,
-            bus_logs=opts.bus_logs, t0_wall=_t0_wall(shared.start) or t_start,
-        )  # fmt: skip
-        shared.close()
+        not_moved = []
+        if spool is not None and spool.exists():  # the move failed (a full disk): /dev/shm keeps nothing
+            spool.unlink()
+            not_moved.append("recording.rrd: could not be moved from the spool (see viz.log)")
+        viz = reports.get("viz")
+        if viz is not None and not viz["said_done"] and not intr.hit:  # killed mid-run: the rings hold it all
+            _rebuild_recording(sc, run_dir, shared, viz)
+        try:
+            summary = collect_run(
+                run_dir, sc, shared.plant_ring, shared.ctrl_ring, shared.trace, reports=reports, bus_choice=bus_choice,
+                lockstep=opts.lockstep, status=(status, message), wall_s=time.time() - t_start,
+                bus_logs=opts.bus_logs, t0_wall=_t0_wall(shared.start) or t_start, fail_on_faults=opts.fail_on_faults,
+            )  # fmt: skip
+        finally:
+            shared.close()
+    verdict = summary["verdict"]
+    status, message = verdict.exit_code, verdict.message
+    problems = not_moved + summary.get("not_written", [])
+    if problems:
+        status, message = EXIT_OUTPUT, f"failed: run folder {run_dir} incomplete: {'; '.join(problems)}"
     return RunOutcome(run_dir=run_dir, status=status, message=message, summary=summary)
 
 
 def _spawn_viz(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, others: list[int],
-               spool: Path | None) -> subprocess.Popen:  # fmt: skip
+               spool: Path | None, log_name: str = "viz.log") -> subprocess.Popen:  # fmt: skip
     cmd = [sys.executable, "-m", "viz.process", "--run-dir", str(run_dir), "--mode", opts.viz,
            "--ring", shared.plant_ring.name, "--ring", shared.ctrl_ring.name,
            "--title", f"{sc.name} / {sc.controller.name}"]  # fmt: skip
@@ -261,16 +313,17 @@ def _spawn_viz(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, o
         cmd += ["--spool", str(spool)]
     return subprocess.Popen(
         cmd,
-        stdout=open(run_dir / "viz.log", "w"),
+        stdout=open(run_dir / log_name, "w"),
         stderr=subprocess.STDOUT,
+        preexec_fn=die_with_parent(),
     )
 
 
 def _spawn_pair(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, interface: str,
-                channel: str | None, rt_cpu: int | None, procs: dict[str, subprocess.Popen]) -> None:  # fmt: skip
+                channel: str | None, rt_cpu: int | None, procs: dict[str, subprocess.Popen], run_key: str) -> None:  # fmt: skip
     """The controller (or the scripted source), then the plant, each with its spec."""
     rt = sc.realtime
-    common = {"interface": interface, "channel": channel, "start": shared.start.shm.name,
+    common = {"interface": interface, "channel": channel, "start": shared.start.shm.name, "run_key": run_key,
               "sched_fifo": rt.sched_fifo, "rehearse": rt.rehearse, "spin_us": rt.spin_us}  # fmt: skip
     ctrl_io = NodeSpec(role="controller", ring=shared.ctrl_ring.name, report=str(run_dir / ".ctrl.json"),
                        cpu=pick_ctrl_cpu(rt_cpu), **common)  # fmt: skip
@@ -341,7 +394,7 @@ def _run_lockstep(sc: Scenario, shared: _Shared, intr: _Interrupt, opts: RunOpti
     }
     if res.ticks < sc.n_ticks:
         return EXIT_INTERRUPTED, f"interrupted at tick {res.ticks}", reports
-    return EXIT_OK, "completed (lockstep)", reports
+    return EXIT_OK, "completed", reports
 
 
 def _viz_ready(procs: dict[str, subprocess.Popen], viz_log: Path | None, t_viz: float) -> bool:
@@ -442,6 +495,29 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
 VIZ_DRAIN_S = 120.0  # a viz that has not finished the recording by then is killed
 VIZ_INTERRUPT_GRACE_S = 5.0  # after Ctrl-C: this long to finish on its own, then SIGINT ...
 VIZ_SIGINT_GRACE_S = 10.0  # ... and this long to drain what is left, then it is killed
+
+
+def _viz_report(p: subprocess.Popen, run_dir: Path) -> dict[str, Any]:
+    """Whether the viz finished its recording (it says ``viz: done`` as its last act)."""
+    try:
+        done = "viz: done" in (run_dir / "viz.log").read_text(errors="replace")
+    except OSError:
+        done = False
+    return {"exit_code": p.returncode, "finished": bool(done and p.returncode == 0), "said_done": done}
+
+
+def _rebuild_recording(sc: Scenario, run_dir: Path, shared: _Shared, viz: dict[str, Any]) -> None:
+    """The viz died before it finished: write recording.rrd again from the rings, which hold
+    every tick of the run (after the real-time part: nothing is left to disturb)."""
+    spool = None
+    run_dir.joinpath("recording.rrd").unlink(missing_ok=True)
+    p = _spawn_viz(sc, RunOptions(viz="save"), run_dir, shared, [], spool, log_name="viz-rebuild.log")
+    try:
+        p.wait(timeout=VIZ_DRAIN_S)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait()
+    viz["rebuilt"] = p.returncode == 0 and "viz: done" in (run_dir / "viz-rebuild.log").read_text(errors="replace")
 
 
 def _wait_viz(p: subprocess.Popen, intr: _Interrupt) -> None:

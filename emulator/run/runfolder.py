@@ -7,9 +7,12 @@ files.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import shutil
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,18 +30,48 @@ INT_COLUMNS = {
 }  # fmt: skip
 
 
+class OutputError(Exception):
+    """The run folder cannot be made or written (a file for a folder, /proc, read-only, a full
+    disk); ``str()`` is the one line shown to the user."""
+
+
 def make_run_dir(base: str | Path, sc: Scenario) -> Path:
-    """runs/<YYYYmmdd-HHMMSS>-<scenario>-<controller>/ (a suffix keeps two runs in one second apart)."""
+    """runs/<YYYYmmdd-HHMMSS>-<scenario>-<controller>/ (a suffix keeps two runs in one second
+    apart, two processes included). Raises OutputError."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
     name = f"{stamp}-{_slug(sc.name)}-{sc.controller.name}"
     base = Path(base)
-    d = base / name
-    i = 1
-    while d.exists():
-        d = base / f"{name}-{i}"
-        i += 1
-    d.mkdir(parents=True)
-    return d
+    if base.exists() and not base.is_dir():
+        raise OutputError(f"--out {base}: is a file, not a folder")
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+        for i in range(1000):
+            d = base / (name if i == 0 else f"{name}-{i}")
+            try:
+                d.mkdir()
+                return d
+            except FileExistsError:
+                continue
+    except OSError as exc:
+        raise OutputError(f"--out {base}: cannot make the run folder there: {exc.strerror}") from None
+    raise OutputError(f"--out {base}: 1000 run folders named {name} exist")
+
+
+def discard_run_dir(d: Path) -> None:
+    """Remove a run folder that could not be started (nothing half-written is left)."""
+    shutil.rmtree(d, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def artifact(path: Path, problems: list[str]) -> Iterator[None]:
+    """Write one file of the run folder: an OS error (ENOSPC, EIO, EROFS…) removes what was
+    half-written and is noted in ``problems``; the other files are still tried."""
+    try:
+        yield
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            path.unlink(missing_ok=True)
+        problems.append(f"{path.name}: {exc.strerror or exc}")
 
 
 def _slug(s: str) -> str:

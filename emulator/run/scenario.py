@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from emulator.physics.params import RK4_SUBSTEP_S
 from firmware_model.laws import CONTROLLER_NAMES
+from firmware_model.params import CHI_RANGE, ESO_BANDWIDTH_RANGE, I_MAX_RANGE_A
 from firmware_model.yaml_io import YamlFileError, read_yaml_file
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -30,7 +31,9 @@ class ScenarioError(Exception):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=False, validate_default=True)
+    # strict: YAML's own types are the types (``R: true`` is not 1 Ω, ``p: 4.0`` is not 4 pole
+    # pairs); an int where a float is wanted is still a number
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
 
 
 Pos = Annotated[float, Field(gt=0)]
@@ -57,7 +60,7 @@ class DriveConfig(_Strict):
     """Servo drive: current loop, inverter and watchdog."""
 
     Vdc: Annotated[float, Field(gt=0, le=2000)] = 300.0  # DC link [V]
-    i_max: Annotated[float, Field(gt=0, le=1000)] = 10.0  # current command clamp [A]
+    i_max: Annotated[float, Field(ge=I_MAX_RANGE_A[0], le=I_MAX_RANGE_A[1])] = 10.0  # current command clamp [A] (the firmware's range)
     current_bandwidth_hz: Annotated[float, Field(ge=10, le=5000)] = 1000.0  # PI design bandwidth [Hz]
     watchdog_ticks: Annotated[int, Field(ge=1, le=100000)] = 10  # ticks without a valid command → safe
     disable_after_ticks: Annotated[int, Field(ge=1, le=1000000)] = 100  # safe (iq*=0) → disabled
@@ -87,8 +90,8 @@ class LoadRamp(_Strict):
 class LoadConfig(_Strict):
     """Load torque T_L(t): piecewise constant steps, plus ramps, plus Coulomb friction."""
 
-    steps: list[LoadStep] = []
-    ramps: list[LoadRamp] = []
+    steps: Annotated[list[LoadStep], Field(max_length=100000)] = []
+    ramps: Annotated[list[LoadRamp], Field(max_length=100000)] = []
     coulomb: Annotated[float, Field(ge=0, le=100)] = 0.0  # Coulomb friction magnitude [N·m]
 
     @field_validator("steps")
@@ -120,8 +123,16 @@ class ReferenceConfig(_Strict):
     """Speed reference: piecewise constant, 0 before the first step; with ``rate`` each step
     ramps at that slope instead (the laws' ω̇* feed-forward then sees the slope)."""
 
-    steps: list[RefStep] = [RefStep(t=0.0, rpm=700.0)]
+    steps: Annotated[list[RefStep], Field(min_length=1, max_length=100000)] = [RefStep(t=0.0, rpm=700.0)]
     rate: Annotated[float, Field(gt=0, le=1e7)] | None = None  # ramp slope [rad/s²]; None = steps
+
+    @field_validator("steps")
+    @classmethod
+    def _sorted(cls, v: list[RefStep]) -> list[RefStep]:
+        for i, (a, b) in enumerate(itertools.pairwise(v)):
+            if b.t < a.t:
+                raise ValueError(f"steps must be in increasing time order (step {i + 1} at {b.t} s is before {a.t} s)")
+        return v
 
 
 class SensorConfig(_Strict):
@@ -136,7 +147,7 @@ class SensorConfig(_Strict):
 
 class EsoConfig(_Strict):
     enabled: bool = True
-    bandwidth: Annotated[float, Field(gt=0, le=20000)] = 1000.0  # observer bandwidth [rad/s]
+    bandwidth: Annotated[float, Field(ge=ESO_BANDWIDTH_RANGE[0], le=ESO_BANDWIDTH_RANGE[1])] = 1000.0  # observer bandwidth [rad/s] (the firmware's range)
 
 
 class ControllerConfig(_Strict):
@@ -200,10 +211,13 @@ class RealtimeConfig(_Strict):
     startup_ticks: Annotated[int, Field(ge=0)] = 1000  # reported apart in timing.json
 
 
+MIN_TICKS = 10  # the shortest run: a start-up rehearsal, a first sample and a last one need a few periods
+
+
 class Scenario(_Strict):
-    name: str = "scenario"
-    description: str = ""
-    duration: Annotated[float, Field(gt=0, le=3600)] = 1.0  # [s]
+    name: Annotated[str, Field(min_length=1, max_length=64)] = "scenario"  # part of the run folder's name
+    description: Annotated[str, Field(max_length=10000)] = ""
+    duration: Annotated[float, Field(gt=0, le=3600)] = 1.0  # [s], at least MIN_TICKS control periods
     control_period: Annotated[float, Field(ge=1e-4, le=1e-2)] = 1e-4  # [s], a multiple of 10 µs
     motor: MotorConfig = MotorConfig()
     drive: DriveConfig = DriveConfig()
@@ -223,6 +237,26 @@ class Scenario(_Strict):
         if abs(n - round(n)) > 1e-6:
             raise ValueError("must be a multiple of the 10 µs RK4 substep (e.g. 1e-4, 1e-3)")
         return v
+
+    @model_validator(mode="after")
+    def _long_enough(self) -> Scenario:
+        if self.n_ticks < MIN_TICKS:
+            raise ValueError(f"duration: {self.duration:g} s is {self.n_ticks} control periods of "
+                             f"{self.control_period:g} s; a run is at least {MIN_TICKS} "
+                             f"({MIN_TICKS * self.control_period:g} s)")  # fmt: skip
+        return self
+
+    @model_validator(mode="after")
+    def _chi_in_range(self) -> Scenario:
+        m = self.motor
+        chi = 3.0 * m.p * m.psi_f / (2.0 * m.J)
+        lo, hi = CHI_RANGE
+        if not lo <= chi <= hi:
+            j_lo, j_hi = 3.0 * m.p * m.psi_f / (2.0 * hi), 3.0 * m.p * m.psi_f / (2.0 * lo)
+            raise ValueError(f"motor.J: χ = 3·p·ψf/(2·J) = {chi:.4g} rad/s²/A is outside the firmware's "
+                             f"[{lo:g}, {hi:g}]; with p = {m.p}, psi_f = {m.psi_f:g} Wb, J must be in "
+                             f"[{j_lo:.3g}, {j_hi:.3g}] kg·m²")  # fmt: skip
+        return self
 
     @property
     def n_ticks(self) -> int:
@@ -343,9 +377,12 @@ def _one_line(file: str, err: ValidationError) -> str:
         return f"{file}: {where}: unknown key{hint}"
     msg = e["msg"].removeprefix("Value error, ")
     got = e.get("input")
-    got_s = "" if isinstance(got, dict | list) or got is None else f" (got {got!r})"
+    got_r = repr(got)
+    got_s = "" if isinstance(got, dict | list) or got is None else f" (got {got_r[:60]}{'…' if len(got_r) > 60 else ''})"
     more = len(err.errors()) - 1
     tail = f" [+{more} more problem{'s' if more > 1 else ''}]" if more else ""
+    if not loc:  # a check across fields: its message names them
+        return f"{file}: {msg}{tail}"
     return f"{file}: {where}: {msg}{got_s}{tail}"
 
 

@@ -15,15 +15,19 @@ there, and the tick it delayed overran. Real-time practice (``tuna --isolate``, 
   queue's) refuse the change; they are reported as unmovable.
 
 Everything moved is put back as it was by :func:`restore` (the orchestrator does so when the run
-ends, Ctrl-C included; a SIGKILLed orchestrator leaves them on the other CPUs, which is harmless).
+ends, Ctrl-C included). Before anything moves, what will move is written to a state file
+(:data:`STATE_DIR`, one per CPU, with the owner's pid), and it is rewritten after each move; the
+file goes when the moves are undone. A SIGKILLed orchestrator leaves the file behind: the next
+run, and ``pmsm-hil doctor``, restore from it (:func:`restore_leftovers`) once its owner is gone.
 Without root nothing can move: the report says so and the run goes on. User processes are left
 where they are: a SCHED_FIFO plant preempts them at once.
 """
 
 from __future__ import annotations
 
+import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +35,7 @@ PF_KTHREAD = 0x00200000  # include/linux/sched.h: "I am a kernel thread"
 PF_NO_SETAFFINITY = 0x04000000  # "Userland is not allowed to meddle with cpus_mask" (per-CPU kthreads)
 WQ_CPUMASK = Path("/sys/devices/virtual/workqueue/cpumask")
 PROC = Path("/proc")
+STATE_DIR = Path("/run/pmsm-hil")  # root's: isolation needs root (a tmpfs, emptied at boot like the moves)
 
 
 @dataclass
@@ -45,6 +50,7 @@ class Isolation:
     workqueue_mask: str | None = None  # old hex mask, if changed
     not_permitted: int = 0  # moves refused for want of privilege
     restored: bool = False
+    owner: int = field(default_factory=os.getpid)  # the process that moved them
 
     def report(self) -> dict[str, Any]:
         """A JSON-ready summary for timing.json."""
@@ -141,7 +147,13 @@ def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) ->
     iso = Isolation(cpu=cpu, housekeeping=sorted(housekeeping))
     if not housekeeping or cpu in housekeeping:
         return iso
-    for pid, comm, cpus in movable_kernel_threads(cpu):
+    threads = movable_kernel_threads(cpu)
+    wq_old = _read(WQ_CPUMASK)
+    irqs = [(n, name, d, _read(d / "smp_affinity_list")) for n, name, d in (_irqs() if move_irqs else [])]
+    # the intent first: a kill between two moves leaves a record that covers both
+    _save_state(iso, pending={"threads": [list(x) for x in threads], "workqueue_mask": wq_old,
+                              "irqs": [[n, name, old] for n, name, _, old in irqs if old]})  # fmt: skip
+    for pid, comm, cpus in threads:
         target = [c for c in cpus if c != cpu]
         try:
             os.sched_setaffinity(pid, target)
@@ -183,7 +195,92 @@ def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) ->
             iso.unmovable_irqs.append((n, name))
         else:
             iso.irqs.append((n, name, old))
+    _save_state(iso)
     return iso
+
+
+def _read(path: Path) -> str | None:
+    try:
+        return path.read_text().strip()
+    except OSError:
+        return None
+
+
+def state_file(cpu: int) -> Path:
+    """Where the record of the moves off ``cpu`` lives while they are in force."""
+    return STATE_DIR / f"isolation-cpu{cpu}.json"
+
+
+def _save_state(iso: Isolation, pending: dict[str, Any] | None = None) -> None:
+    """Write the record of ``iso`` (plus what is about to move); nothing when nothing can move
+    (no privilege: there will be nothing to undo)."""
+    if os.geteuid() != 0:
+        return
+    rec = asdict(iso)
+    if pending is not None:
+        rec["pending"] = pending
+    try:
+        STATE_DIR.mkdir(mode=0o700, parents=True, exist_ok=True)
+        tmp = state_file(iso.cpu).with_suffix(".tmp")
+        tmp.write_text(json.dumps(rec))
+        tmp.replace(state_file(iso.cpu))
+    except OSError:
+        pass  # no /run: the moves are still undone at the end of a run that ends
+
+
+def _from_record(rec: dict[str, Any]) -> Isolation:
+    """The Isolation a state file describes; moves that were only pending are included (undoing a
+    move that was not made writes the value that is already there)."""
+    iso = Isolation(cpu=int(rec["cpu"]), housekeeping=list(rec.get("housekeeping", [])), owner=int(rec.get("owner", 0)))
+    pending = rec.get("pending") or {}
+    seen_pids = set()
+    for pid, comm, cpus in list(rec.get("threads", [])) + list(pending.get("threads", [])):
+        if pid not in seen_pids:
+            seen_pids.add(pid)
+            iso.threads.append((int(pid), str(comm), [int(c) for c in cpus]))
+    seen_irqs = set()
+    for n, name, old in list(rec.get("irqs", [])) + list(pending.get("irqs", [])):
+        if n not in seen_irqs:
+            seen_irqs.add(n)
+            iso.irqs.append((int(n), str(name), str(old)))
+    iso.workqueue_mask = rec.get("workqueue_mask") or pending.get("workqueue_mask")
+    return iso
+
+
+def _same_kthread(pid: int, comm: str) -> bool:
+    """``pid`` is still the kernel thread ``comm`` (a kworker's name after its "-" is the work it
+    runs now, so only the part before counts)."""
+    now = _read(PROC / str(pid) / "comm")
+    flags = kernel_thread_flags(pid) or 0
+    return now is not None and bool(flags & PF_KTHREAD) and now.split("-")[0] == comm.split("-")[0]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def restore_leftovers() -> list[Isolation]:
+    """Undo the moves recorded by runs whose process is gone (a SIGKILLed run); returns what
+    was undone. Records of a live owner (a run going on now) are left alone."""
+    done: list[Isolation] = []
+    for f in sorted(STATE_DIR.glob("isolation-cpu*.json")) if STATE_DIR.is_dir() else []:
+        try:
+            rec = json.loads(f.read_text())
+            iso = _from_record(rec)
+        except (OSError, ValueError, KeyError, TypeError):
+            f.unlink(missing_ok=True)  # unreadable: nothing can be undone from it
+            continue
+        if iso.owner and iso.owner != os.getpid() and _alive(iso.owner):
+            continue
+        restore(iso)
+        done.append(iso)
+    return done
 
 
 def _effective(d: Path) -> list[int]:
@@ -200,10 +297,13 @@ def _mask_cpus(mask: str) -> list[int]:
 
 
 def restore(iso: Isolation) -> None:
-    """Put back what :func:`isolate_cpu` moved (best effort: a thread may have exited)."""
+    """Put back what :func:`isolate_cpu` moved (best effort: a thread may have exited; a pid
+    that now names another process is left alone) and remove the state file."""
     if iso.restored:
         return
-    for pid, _, cpus in iso.threads:
+    for pid, comm, cpus in iso.threads:
+        if not _same_kthread(pid, comm):
+            continue
         try:
             os.sched_setaffinity(pid, cpus)
         except OSError:
@@ -219,3 +319,9 @@ def restore(iso: Isolation) -> None:
         except OSError:
             pass
     iso.restored = True
+    f = state_file(iso.cpu)
+    try:
+        if json.loads(f.read_text()).get("owner") == iso.owner:
+            f.unlink()
+    except (OSError, ValueError):
+        pass

@@ -84,7 +84,8 @@ class Rehearsal:
                 for msg in send_back(k):  # ... and answers it
                     peer.send(msg)
 
-            ticks = run_ticks(node, PacedClock(t0, period_ns(node), int(spin_us * 1000)), 1 << 62, after=answer,
+            # at most the run's own length: the scratch node's tables (load, reference) hold that many ticks
+            ticks = run_ticks(node, PacedClock(t0, period_ns(node), int(spin_us * 1000)), node.n_ticks, after=answer,
                               until_ns=until_ns)  # fmt: skip
             return {"ticks": ticks, "late_commands": int(node.late_commands)}
         status_id = node.status_frame.frame_id

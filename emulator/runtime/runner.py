@@ -32,8 +32,10 @@ from typing import Any
 
 import can
 
+from canbus.auth import RunControlGuard
 from canbus.bus import open_bus, refresh_peers
 from canbus.frames import RUN_CONTROL, NodeState, RunCommand
+from emulator.runtime.lifeline import STOP_SIGNALS
 from emulator.runtime.node import Node, period_ns
 from emulator.runtime.realtime import configure_process, monotonic_ns
 from emulator.runtime.rehearsal import GUARD_NS, Rehearsal, close_rehearsal, scratch_interface
@@ -61,6 +63,7 @@ class NodeSpec:
     rehearse: bool = True  # rehearse before T0 (emulator/runtime/rehearsal.py)
     spin_us: float = 25.0  # a paced node busy-waits this last stretch before each tick
     trace: str | None = None  # shared-memory name of the bus trace this node keeps (the plant's)
+    run_key: str | None = None  # hex key of the run's RunControl MACs (canbus/auth.py); None: accept any
 
 
 Build = Callable[..., Node]
@@ -75,14 +78,14 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 
 def signalled() -> bool:
-    """True once SIGINT or SIGTERM reached this process."""
+    """True once SIGINT, SIGTERM or SIGHUP reached this process."""
     return _signalled
 
 
 def run_node(spec: NodeSpec, build: Build) -> int:
     """The whole life of one node process; returns its exit status (0, 4 host lost, 130 signal)."""
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    for s in STOP_SIGNALS:  # SIGTERM also comes from the kernel when the host dies (lifeline.py)
+        signal.signal(s, _on_signal)
     from viz.ring import TelemetryRing
 
     start = StartTime.attach(spec.start)
@@ -90,6 +93,9 @@ def run_node(spec: NodeSpec, build: Build) -> int:
     trace = FrameLog.attach(spec.trace) if spec.trace else None
     bus = open_bus(spec.interface, spec.channel)
     node = build(bus, ring=ring, trace=trace)
+    node.run_control = RunControlGuard(spec.run_key)
+    if hasattr(node, "abort"):
+        node.abort = signalled  # long waits inside the node (an injected stall) end on a stop signal
     scratch: Rehearsal | None = None
     report: dict[str, Any] = {"reason": "interrupted", "sched": {}, "rehearsal": {}, "startup": {}}
     try:
@@ -170,7 +176,7 @@ def await_start(node: Node, start: StartTime, trace: FrameLog | None) -> tuple[i
         if msg is None:
             continue
         received[f"0x{msg.arbitration_id:03x}"] += 1
-        if msg.arbitration_id != RUN_CONTROL.frame_id or not msg.dlc:
+        if msg.arbitration_id != RUN_CONTROL.frame_id or not node.run_control.accept(msg.data, msg.dlc):
             continue
         if msg.data[0] == RunCommand.START and start.t0_ns:
             t0 = start.t0_ns
@@ -198,7 +204,8 @@ def await_stop(node: Node, trace: FrameLog | None) -> dict[str, Any]:
         received[f"0x{msg.arbitration_id:03x}"] += 1
         if trace is not None:
             trace.append((monotonic_ns() - t0) * 1e-9, msg.arbitration_id, msg.data, 1)
-        stopped = msg.arbitration_id == RUN_CONTROL.frame_id and msg.dlc > 0 and msg.data[0] == RunCommand.STOP
+        stopped = (msg.arbitration_id == RUN_CONTROL.frame_id and node.run_control.accept(msg.data, msg.dlc)
+                   and msg.data[0] == RunCommand.STOP)  # fmt: skip
     return {"stop_received": stopped, "frames": dict(received)}
 
 

@@ -23,7 +23,7 @@ from canbus.frames import (
 
 # docs/interfaces.md, frame table: the independent expectation for the derived layouts
 DOC_TABLE = {
-    "RunControl": (0x050, "<BBHI", ("Command", "Counter", "Arg", "Reserved"), "HOST", None),
+    "RunControl": (0x050, "<BBHI", ("Command", "Counter", "Arg", "Mac"), "HOST", None),
     "CurrentCommand": (0x100, "<HiBB", ("Seq", "IqRef", "Flags", "SatCount"), "CONTROLLER", 1e-4),
     "SpeedFeedback": (0x110, "<HiH", ("Seq", "Speed", "Angle"), "PLANT", 1e-4),
     "CurrentFeedback": (0x120, "<HhhBB", ("Seq", "Id", "Iq", "DriveState", "DriveFlags"), "PLANT", 1e-4),
@@ -97,7 +97,7 @@ def test_encode_message_si_round_trip() -> None:
 @pytest.mark.parametrize(
     ("old", "new", "why"),
     [
-        (" SG_ Reserved : 32|32@1+", " SG_ Reserved : 36|24@1+", "byte boundary"),
+        (" SG_ Mac : 32|32@1+", " SG_ Mac : 36|24@1+", "byte boundary"),
         (" SG_ Speed : 16|32@1-", " SG_ Speed : 23|32@0-", "big-endian"),
         (" SG_ Angle : 48|16@1+", " SG_ Angle : 48|12@1+", "8/16/32/64"),
         (" SG_ Angle : 48|16@1+", " SG_ Angle : 40|16@1+", "overlap"),

@@ -203,10 +203,12 @@ def test_injected_faults_are_counted_and_never_crash(tmp_path):
     lockstep replays the run bit for bit (the injector decides from (seed, frame, k) alone)."""
     rc, out, run_dir = run_cli(
         tmp_path, "paper_dist", "--duration", "0.6", "--viz", "off", "--interface", "unixcan", "--channel", channel(),
-        *FAULTS, "--set", "faults.controller_stall={at_s: 0.3, duration_ms: 5}",
+        *FAULTS, "--set", "faults.controller_stall={at_s: 0.3, duration_ms: 5}", "--fail-on-faults", "never",
     )  # fmt: skip
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
+    assert faults["status"]["status"] == "completed-with-faults"  # and says why:
+    assert any("frame faults injected" in r for r in faults["status"]["reasons"]), faults["status"]
     inj = faults["controller"]["faults_injected"]
     assert inj["dropped"] > 10 and inj["delayed"] > 10, inj
     assert sum(v for k, v in inj.items() if k.startswith("corrupt_")) > 10, inj
@@ -244,9 +246,12 @@ def test_a_controller_behind_at_the_end_accounts_for_every_frame_the_plant_sent(
     the controller, left in its queue when it stopped, or refused by a full queue (counted as
     dropped by the plant; a status frame lost on the way to the host shows as a gap in its Counter)."""
     rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.3", "--viz", "off", "--interface", "unixcan",
-                               "--channel", channel(), "--set", "faults.controller_stall={at_s: 0.27, duration_ms: 400}")  # fmt: skip
+                               "--channel", channel(), "--set", "faults.controller_stall={at_s: 0.27, duration_ms: 400}",
+                               "--fail-on-faults", "never")  # fmt: skip
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
+    assert faults["status"]["status"] == "completed-with-faults"
+    assert any("watchdog trip" in r for r in faults["status"]["reasons"]), faults["status"]
     sig = pq.read_table(run_dir / "signals.parquet", columns=["k", "ctrl_processed", "tx_0x110", "tx_0x120"]).to_pydict()
     ctrl, plant = faults["controller"], faults["plant"]
     assert int(sig["tx_0x110"][-1]) == int(sig["tx_0x120"][-1]) == 3000  # two feedback frames per tick
@@ -305,6 +310,7 @@ def test_a_pair_that_is_not_ready_in_time_is_stopped_and_named(tmp_path):
     assert rc == 3, out
     assert "the pair was not ready within 0.01 s (not ready: plant" in out
     assert "realtime.ready_timeout_s" in out
-    assert json.loads((run_dir / "faults.json").read_text())["status"]["code"] == 3
+    status = json.loads((run_dir / "faults.json").read_text())["status"]
+    assert status["exit_code"] == 3 and status["status"] == "failed"
     leftovers = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True).stdout.split()
     assert leftovers == []  # no node outlives the orchestrator

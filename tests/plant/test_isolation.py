@@ -84,17 +84,6 @@ def _same_where_both_exist(a, b) -> None:
     assert a[2] == b[2]
 
 
-@pytest.fixture
-def kthreadd_on_every_cpu():
-    """kthreadd (pid 2) allowed on every CPU for the test, as on a machine booted without isolcpus,
-    so there is a movable kernel thread to move even where the machine's own set-up (or a run that
-    was killed before it could restore) left it elsewhere; its affinity is put back afterwards."""
-    old = os.sched_getaffinity(2)
-    os.sched_setaffinity(2, CPUS)
-    yield 2
-    os.sched_setaffinity(2, old)
-
-
 @needs_root_and_two_cpus
 def test_isolation_moves_every_movable_kernel_thread_and_irq_and_restores_them(kthreadd_on_every_cpu):
     cpu, others = CPUS[-1], CPUS[:-1]

@@ -12,17 +12,24 @@ from emulator.physics import kernel
 from emulator.physics.drive import voltage_limit
 from emulator.physics.plant import Plant
 from emulator.run.adapt import plant_params
-from emulator.run.scenario import Scenario
+from emulator.run.scenario import MotorConfig, Scenario
 
 KT = 1.5 * 4 * 0.175  # N·m/A with the paper's motor
 
 
 def scenario(**over):
-    """The plant's part of a scenario, schema-checked (no controller is configured: a locked-rotor
-    J = 100 kg·m² is a plant test, not a speed loop the firmware would take)."""
+    """The plant's part of a scenario, schema-checked."""
     data = {"duration": 1.0, "reference": {"steps": [{"t": 0.0, "rpm": 700}]}}
     data.update(over)
     return Scenario.model_validate(data)
+
+
+def locked_rotor_scenario(duration: float) -> Scenario:
+    """J = 100 kg·m²: the rotor does not move in the test's time. A plant test only: the pair's
+    schema refuses it (χ = 3pψf/(2J) below what the firmware's Q formats hold), so the motor
+    is swapped in after validation."""
+    sc = scenario(duration=duration)
+    return sc.model_copy(update={"motor": MotorConfig(J=100.0)})
 
 
 def plant(sc: Scenario, **kw) -> Plant:
@@ -105,7 +112,7 @@ def test_rk4_10us_and_1us_agree():
 
 def test_current_loop_step_matches_design_bandwidth():
     """Locked rotor (huge J): i_q(t_k) = i*(1 − e^(−ω_bw t_k)) at the samples, ω_bw = 2π·1 kHz."""
-    sc = scenario(motor={"J": 100.0}, duration=0.01)
+    sc = locked_rotor_scenario(0.01)
     pl = plant(sc)
     x = run_const_iq(pl, 1.0, 30)
     t = np.arange(31) * sc.control_period

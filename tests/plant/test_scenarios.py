@@ -33,7 +33,7 @@ def test_top_speed_is_about_247():
         ({"motor": {"Rs": 1}}, "motor.Rs: unknown key; allowed: B, J, L, R, p, psi_f"),
         ({"motor": {"R": "big"}}, "motor.R: Input should be a valid number"),
         ({"motor": {"R": -1}}, "motor.R: Input should be greater than 0 (got -1)"),
-        ({"drive": {"i_max": 0}}, "drive.i_max: Input should be greater than 0"),
+        ({"drive": {"i_max": 0}}, "drive.i_max: Input should be greater than or equal to 0.01"),
         ({"control_period": 1.5e-5}, "control_period: Input should be greater than or equal to 0.0001"),
         ({"control_period": 1.05e-4}, "control_period: must be a multiple of the 10 µs RK4 substep"),
         ({"reference": {"steps": [{"t": 0, "rpm": 700, "rad_s": 3}]}}, "give exactly one of rpm or rad_s"),

@@ -1,0 +1,83 @@
+"""The bus protects its run: frames from a foreign sender on the run's channel are rejected and
+counted, and the motor keeps tracking (canbus/e2e.py, canbus/auth.py)."""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+
+import can
+import numpy as np
+import pyarrow.parquet as pq
+
+from canbus import frames
+from canbus.e2e import SequenceWindow
+from tests.pair.test_pair import _start, _wait_running, channel
+
+
+def test_a_sequence_window_rejects_jumps_and_follows_a_confirmed_stream():
+    w = SequenceWindow(window=64, confirm=3)
+    assert [w.accept(s) for s in (10, 11, 13)] == [10, 11, 13]  # gaps within the window: skipped periods
+    assert w.accept(13) == -1 and w.accept(5) == -1 and w.stale == 2  # duplicate, old
+    assert w.accept((13 + 30000) & 0xFFFF) == -1 and w.out_of_window == 1  # one forged jump
+    assert w.accept(14) == 14  # the real stream goes on
+    # a real stream after a 100-period stall: three frames in a row move the window
+    assert [w.accept(s) for s in (114, 115, 116, 117)] == [-1, -1, 116, 117]
+    assert w.resyncs == 1
+    # wrap-around of the 16-bit counter is no jump
+    w2 = SequenceWindow()
+    assert [w2.accept(s) for s in (65534, 65535, 0, 1)] == [65534, 65535, 65536, 65537]
+
+
+def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
+    ch = channel()
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "1.5", "--viz", "off", "--channel", ch,
+                        "--interface", "unixcan")  # fmt: skip
+    run_dir = _wait_running(out_dir)
+    with can.Bus(interface="unixcan", channel=ch) as spy:
+        time.sleep(0.3)  # the motor is at speed
+        seq = None
+        end = time.monotonic() + 2.0
+        while seq is None and time.monotonic() < end:
+            m = spy.recv(0.1)
+            if m is not None and m.arbitration_id == frames.SPEED_FEEDBACK.frame_id:
+                seq = struct.unpack_from("<H", m.data)[0]
+        assert seq is not None, "no SpeedFeedback seen on the run's channel"
+        forged = [
+            # a speed sample 30,000 ahead: adopted, it would make the real ones look old for 3 s
+            can.Message(arbitration_id=frames.SPEED_FEEDBACK.frame_id, is_extended_id=False,
+                        data=struct.pack("<HiH", (seq + 30000) & 0xFFFF, 0, 0)),
+            # -10 A of measured current 9,000 samples ahead: adopted, it would freeze i_q there
+            can.Message(arbitration_id=frames.CURRENT_FEEDBACK.frame_id, is_extended_id=False,
+                        data=struct.pack("<HhhBB", (seq + 9000) & 0xFFFF, 0, -10 * 2048, 2, 0)),
+            # random bytes with the CurrentFeedback ID
+            can.Message(arbitration_id=frames.CURRENT_FEEDBACK.frame_id, is_extended_id=False,
+                        data=bytes(np.random.default_rng(1).integers(0, 256, 8, dtype=np.uint8))),
+        ]  # fmt: skip
+        # and a RunControl Stop, Disable: without the run key's MAC they are not the host's
+        for command in (2, 4):
+            forged.append(can.Message(arbitration_id=frames.RUN_CONTROL.frame_id, is_extended_id=False,
+                                      data=struct.pack("<BBHI", command, 200, 0, 0)))  # fmt: skip
+        for m in forged:
+            spy.send(m)
+    _out, err = p.communicate(timeout=60)
+    # foreign frames on a run's bus are a fault beyond its threshold: exit 1, and the verdict says so
+    assert p.returncode == 1, err
+    faults = json.loads((run_dir / "faults.json").read_text())
+    verdict = faults["status"]
+    assert verdict["status"] == "completed-with-faults"
+    assert any("foreign frames on the run's bus" in r for r in verdict["failing"]), verdict
+    assert faults["plant"]["rx_run_control_rejected"] == 2 and faults["controller"]["rx_run_control_rejected"] == 2
+    assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 15000  # the Stop did not stop it
+    checks = faults["controller"]["sequence_checks"]
+    assert checks["SpeedFeedback"]["out_of_window"] >= 1
+    assert checks["CurrentFeedback"]["out_of_window"] >= 1
+    assert checks["SpeedFeedback"]["resyncs"] == checks["CurrentFeedback"]["resyncs"] == 0
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "w", "w_ref", "late"]).to_pydict()
+    t, w, w_ref, late = (np.asarray(sig[c], dtype=float) for c in ("t", "w", "w_ref", "late"))
+    after = t > 0.3
+    # the speed stays on its reference (a steered run ran to -247 rad/s); the median, because on a
+    # noisy machine a 1 ms preemption trips the drive's watchdog now and then, forged frames or not
+    assert np.nanmedian(np.abs(w[after] - w_ref[after])) < 1.0  # w_ref: NaN where no sample was answered
+    assert late[after].mean() < 0.2  # the controller kept answering the real samples

@@ -1,0 +1,172 @@
+"""Bad input of every kind gets one line naming the file and field, exit status 2 (bad input) or
+4 (the output path), no traceback, and nothing written — for `check` and `run` alike."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+
+import pytest
+
+from emulator.cli import main
+
+PAPER = "paper_dist"
+
+
+def _files(tmp_path):
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("x: " + "[" * 5000 + "]" * 5000 + "\n")
+    return {
+        "deep": deep,
+        "dup": _write(tmp_path / "dup.yaml", "duration: 1\nduration: 3000\n"),
+        "dup_nested": _write(tmp_path / "dup2.yaml", "motor:\n  R: 1\n  R: 2\n"),
+        "bool_number": _write(tmp_path / "rbool.yaml", "motor:\n  R: true\n"),
+        "float_int": _write(tmp_path / "pfloat.yaml", "motor:\n  p: 4.0\n"),
+        "long_name": _write(tmp_path / "name.yaml", "name: " + "n" * 5000 + "\n"),
+        "unsorted_ref": _write(tmp_path / "uns.yaml", "reference:\n  steps:\n    - {t: 0.5, rpm: 1}\n    - {t: 0.1, rpm: 2}\n"),
+        "empty_ref": _write(tmp_path / "er.yaml", "reference:\n  steps: []\n"),
+        "empty": _write(tmp_path / "empty.yaml", ""),
+        "big": _write(tmp_path / "big.yaml", "description: |\n" + ("  " + "y" * 100 + "\n") * 11000),  # 1.1 MB
+        "not_utf8": _write_bytes(tmp_path / "bin.yaml", b"name: \xff\xfe\n"),
+    }  # fmt: skip
+
+
+def _write(p, text):
+    p.write_text(text)
+    return p
+
+
+def _write_bytes(p, data):
+    p.write_bytes(data)
+    return p
+
+
+FILE_CASES = {
+    "deep": "nested deeper than",
+    "dup": "key 'duration' given twice",
+    "dup_nested": "key 'R' given twice",
+    "bool_number": "motor.R: Input should be a valid number",
+    "float_int": "motor.p: Input should be a valid integer",
+    "long_name": "name: String should have at most 64 characters",
+    "unsorted_ref": "reference.steps: steps must be in increasing time order",
+    "empty_ref": "reference.steps: List should have at least 1 item",
+    "empty": "the file is empty",
+    "big": "a scenario file is at most",
+    "not_utf8": "not UTF-8 text",
+}
+SET_CASES = {
+    "drive.i_max=500": "drive.i_max: Input should be less than or equal to 100",
+    "motor.J=1e-9": "motor.J: χ = 3·p·ψf/(2·J)",
+    "controller.eso.bandwidth=0.5": "controller.eso.bandwidth: Input should be greater than or equal to 1",
+    "duration=[1,": "not valid YAML",
+    "motor={R: 1, R: 2}": "key 'R' given twice",
+    "duration=0.0005": "a run is at least 10",
+    "controller.gains.k1=true": "must be a finite number",
+}
+
+
+def _one_line_refusal(capsys, argv, expect_rc, expect_text, out_dir=None) -> str:
+    """The one line printed; asserts the status, the text and that ``out_dir`` holds nothing."""
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == expect_rc, err
+    assert len(err) == 1 and expect_text in err[0], err
+    if out_dir is not None:
+        assert not out_dir.exists() or not any(out_dir.iterdir()), "something was written"
+    return err[0]
+
+
+@pytest.mark.parametrize("case", sorted(FILE_CASES))
+@pytest.mark.parametrize("cmd", ["check", "run"])
+def test_a_bad_scenario_file_is_refused_in_one_line(tmp_path, capsys, case, cmd):
+    path = _files(tmp_path)[case]
+    out = tmp_path / "runs"
+    argv = [cmd, str(path)] + (["--lockstep", "--viz", "off", "--out", str(out)] if cmd == "run" else [])
+    line = _one_line_refusal(capsys, argv, 2, FILE_CASES[case], out if cmd == "run" else None)
+    assert str(path) in line  # the line names the file
+
+
+@pytest.mark.parametrize("override", sorted(SET_CASES))
+@pytest.mark.parametrize("cmd", ["check", "run"])
+def test_a_value_the_firmware_would_refuse_is_refused_by_the_schema(tmp_path, capsys, override, cmd):
+    out = tmp_path / "runs"
+    argv = [cmd, PAPER, "--set", override] + (["--lockstep", "--viz", "off", "--out", str(out)] if cmd == "run" else [])
+    line = _one_line_refusal(capsys, argv, 2, SET_CASES[override], out if cmd == "run" else None)
+    assert "paper_dist.yaml" in line or line.startswith("pmsm-hil: --set")  # the file, or the flag
+
+
+def test_a_device_is_not_read(capsys):
+    _one_line_refusal(capsys, ["check", "/dev/zero"], 2, "not a regular file")
+
+
+def test_complexity_needs_steps(capsys):
+    _one_line_refusal(capsys, ["complexity", "--steps", "0"], 2, "--steps 0: must be at least 10")
+
+
+@pytest.mark.parametrize("where", ["file", "proc", "readonly"])
+def test_an_output_path_that_cannot_hold_a_run_folder_is_status_4(tmp_path, capsys, where):
+    if where == "file":
+        out = tmp_path / "a-file"
+        out.write_text("x")
+        text = "is a file, not a folder"
+    elif where == "proc":
+        out, text = "/proc/pmsm-hil-runs", "cannot make the run folder there"
+    else:
+        if os.geteuid() != 0:
+            pytest.skip("mounting a read-only tmpfs needs root")
+        out = tmp_path / "ro"
+        out.mkdir()
+        subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(out)], check=True)
+        text = "Read-only file system"
+    try:
+        _one_line_refusal(capsys, ["run", PAPER, "--lockstep", "--viz", "off", "--out", str(out)], 4, text)
+    finally:
+        if where == "readonly":
+            subprocess.run(["umount", str(out)], check=False)
+
+
+@pytest.mark.parametrize("duration", ["0.001", "0.02"])
+def test_the_shortest_real_time_runs_complete(tmp_path, duration):
+    """A run shorter than the start-up rehearsal: the rehearsal is bounded by the run's length."""
+    from tests.pair.test_pair import channel, run_cli
+
+    rc, out, run_dir = run_cli(tmp_path, PAPER, "--duration", duration, "--viz", "off", "--channel", channel(),
+                               "--interface", "unixcan")  # fmt: skip
+    assert rc == 0, out
+    assert (run_dir / "signals.parquet").exists()
+
+
+def test_a_full_disk_stops_cleanly_with_what_fits_and_nothing_in_dev_shm(tmp_path):
+    """A 3 MB output disk for a 3 s real-time run with its recording (~40 MB): status 4, one line
+    naming what was not written, the small files written and readable, no partial file, and
+    nothing of the run left in /dev/shm."""
+    import json
+    import sys
+    from pathlib import Path
+
+    from tests.pair.test_pair import REPO, channel
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(disk)], check=True)
+    try:
+        p = subprocess.Popen([sys.executable, "-m", "emulator.cli", "run", PAPER, "--duration", "3", "--viz", "save",
+                              "--channel", channel(), "--interface", "unixcan", "--out", str(disk), "--quiet"],
+                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        _out, err = p.communicate(timeout=300)
+        assert p.returncode == 4, err
+        line = err.strip().splitlines()[-1]
+        assert "incomplete" in line and "No space left on device" in line and "recording.rrd" in line
+        (run_dir,) = list(disk.iterdir())
+        written = {f.name for f in run_dir.iterdir()}
+        assert written & {"timing.json", "metrics.json", "faults.json"}, written  # the small files fit
+        for name in written & {"timing.json", "metrics.json", "faults.json"}:
+            json.loads((run_dir / name).read_text())  # and each is whole, not cut off
+        for name in {"signals.parquet", "bus.blf", "timing.json", "summary.md"} - written:
+            assert name in line  # what is missing is named
+        assert "recording.rrd" not in {f.name for f in run_dir.iterdir()}  # no partial recording
+        assert not [s for s in Path("/dev/shm").iterdir() if s.name.startswith(f"pmsmhil-{p.pid}-")]
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)

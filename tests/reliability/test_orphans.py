@@ -1,0 +1,87 @@
+"""No orphan, ever: a SIGKILLed or hung-up host takes its nodes and viz with it, and what it left
+moved (CPU isolation) or allocated (shared memory) is undone by ``pmsm-hil doctor`` and the next run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from emulator.runtime import isolation as iso_mod
+from tests.pair.test_pair import REPO, _child_pids, _start, _wait_running, channel
+from tests.plant.test_isolation import CPUS, _same_where_both_exist, _snapshot
+
+needs_root_and_two_cpus = pytest.mark.skipif(
+    os.geteuid() != 0 or len(CPUS) < 2, reason="CPU isolation needs root and two CPUs"
+)
+
+
+def _gone_within(pids: list[int], seconds: float) -> list[int]:
+    """The pids still alive (not zombies reaped by init) after ``seconds``."""
+    end = time.monotonic() + seconds
+    alive = list(pids)
+    while alive and time.monotonic() < end:
+        alive = [p for p in alive if Path(f"/proc/{p}").exists() and _state(p) != "Z"]
+        time.sleep(0.02)
+    return alive
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "Z"
+
+
+def _doctor() -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "emulator.cli", "doctor"], cwd=REPO, capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGHUP])
+def test_the_nodes_and_the_viz_die_with_their_host(tmp_path, how):
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "30", "--viz", "save", "--channel", channel(),
+                        "--interface", "unixcan", "--set", "realtime.isolate=false")  # fmt: skip
+    run_dir = _wait_running(out_dir)
+    children = _child_pids(p.pid)
+    assert len(children) >= 3  # plant, controller, viz (and what they started)
+    t_kill = time.monotonic()
+    os.kill(p.pid, how)  # the host only: not its process group
+    left = _gone_within(children, 1.0 if how == signal.SIGKILL else 10.0)
+    print(f"children gone {time.monotonic() - t_kill:.2f} s after {how.name}")
+    assert not left, f"still running after the host got {how.name}: {left}"
+    p.communicate(timeout=30)
+    print(f"host reaped {time.monotonic() - t_kill:.2f} s after {how.name}")
+    if how == signal.SIGKILL:
+        assert p.returncode == -signal.SIGKILL
+        assert _doctor().returncode == 0  # whatever shared memory the killed run left goes
+        assert not any(s.name.startswith(f"pmsmhil-{p.pid}-") for s in Path("/dev/shm").iterdir())
+    else:  # a hang-up stops the run like Ctrl-C: the folder is written
+        assert p.returncode == 130
+        assert (run_dir / "signals.parquet").exists() and (run_dir / "summary.md").exists()
+
+
+@needs_root_and_two_cpus
+def test_isolation_left_by_a_killed_host_is_restored_by_the_doctor(tmp_path, kthreadd_on_every_cpu):
+    before = _snapshot()
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "30", "--viz", "off", "--channel", channel(),
+                        "--interface", "unixcan")  # fmt: skip
+    _wait_running(out_dir)
+    plant_cpu = CPUS[-1]
+    assert plant_cpu not in os.sched_getaffinity(kthreadd_on_every_cpu)  # moved for the run
+    assert iso_mod.state_file(plant_cpu).exists()
+    children = _child_pids(p.pid)
+    os.kill(p.pid, signal.SIGKILL)
+    assert not _gone_within(children, 1.0)
+    p.communicate(timeout=30)
+    assert plant_cpu not in os.sched_getaffinity(kthreadd_on_every_cpu)  # nobody put it back
+    out = _doctor()
+    assert out.returncode == 0 and f"restored the isolation of CPU {plant_cpu}" in out.stdout, out.stdout
+    assert plant_cpu in os.sched_getaffinity(kthreadd_on_every_cpu)
+    assert not iso_mod.state_file(plant_cpu).exists()
+    _same_where_both_exist(before, _snapshot())
