@@ -166,9 +166,11 @@ def _advice(choice: BusChoice, exc: BaseException) -> str:
             return f"{name} is down: `ip link set up {name}`"
         return "check that the kernel has CAN (can, can-raw) and that you may open raw CAN sockets"
     if choice.interface == "unixcan":
+        from canbus.unixcan.bus import default_root as unixcan_root
+
         return (
-            "check that the channel name is [A-Za-z0-9_.-] and that $PMSM_HIL_CAN_DIR "
-            "(default /tmp/pmsm-hil-can) is writable"
+            "check that the channel name is [A-Za-z0-9_.-] and that the socket folder "
+            f"({unixcan_root()}, or $PMSM_HIL_CAN_DIR) is yours, 0700 and writable"
         )
     return f"check the {choice.interface} settings; python-can interfaces: {allowed}"
 

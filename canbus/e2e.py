@@ -27,7 +27,7 @@ class SequenceWindow:
         self.confirm = confirm
         self.last = -1  # k of the last accepted frame (-1: none yet: the first frame sets it)
         self.stale = 0  # frames at or behind the last accepted k (duplicates, reordered, old)
-        self.out_of_window = 0  # frames further ahead than the window (rejected)
+        self.out_of_window = 0  # frames further ahead than the window, rejected (confirm - 1 per resync)
         self.resyncs = 0  # times a confirmed run of frames moved the window
         self._cand = -1
         self._cand_run = 0
@@ -46,17 +46,17 @@ class SequenceWindow:
             self.last = k
             self._cand_run = 0
             return k
-        self.out_of_window += 1
         if self._cand_run and 0 < k - self._cand <= self.window:
             self._cand_run += 1
         else:
             self._cand_run = 1
         self._cand = k
-        if self._cand_run >= self.confirm:
+        if self._cand_run >= self.confirm:  # the third in a row is accepted: confirm - 1 were rejected
             self.resyncs += 1
             self.last = k
             self._cand_run = 0
             return k
+        self.out_of_window += 1
         return -1
 
     def counters(self) -> dict[str, int]:

@@ -34,12 +34,13 @@ def viewer_command(rrd: str | Path) -> list[str]:
 
 
 def view(run_dir: str | Path) -> int:
-    """Open the recording of `run_dir`; returns the viewer's exit code, 1 if no recording, 2 if no display."""
+    """Open the recording of `run_dir`; returns the viewer's exit code, 2 (bad input) if there is no
+    recording or no display."""
     try:
         rrd = find_recording(run_dir)
     except FileNotFoundError as exc:
         print(f"view: {exc}", file=sys.stderr)
-        return 1
+        return 2
     cmd = viewer_command(rrd)
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         print(f"view: no display ($DISPLAY is not set); open it on a machine with one:  {shlex.join(cmd)}",

@@ -5,7 +5,8 @@ and ``udp_multicast`` costs more per frame. ``unixcan`` gives several OS process
 "bus" with the kernel's AF_UNIX datagram path (a few µs per frame when both ends share a CPU).
 
 Model (like a CAN bus): every node of a channel binds one ``SOCK_DGRAM`` socket in the channel
-folder ``<root>/<channel>/<pid>-<n>.sock`` (root = ``$PMSM_HIL_CAN_DIR`` or ``/tmp/pmsm-hil-can``);
+folder ``<root>/<channel>/<pid>-<n>.sock`` (root: this user's private folder, 0700 and checked:
+``$PMSM_HIL_CAN_DIR``, ``$XDG_RUNTIME_DIR/pmsm-hil-can`` or ``/tmp/pmsm-hil-can-<uid>``);
 :meth:`UnixCanBus.send` writes the frame to every *other* node's socket whose receive filters
 accept it (peers.py). Each datagram is exactly SocketCAN's ``struct can_frame`` or
 ``struct canfd_frame`` (wire.py).
@@ -27,7 +28,7 @@ or with an impossible length field are ignored and counted in :attr:`UnixCanBus.
 Usage: ``can.Bus(interface="unixcan", channel="pmsm0")`` (entry point in pyproject.toml).
 """
 
-from canbus.unixcan.bus import DEFAULT_ROOT, UnixCanBus, channel_folder
+from canbus.unixcan.bus import UnixCanBus, channel_folder, default_root, private_root
 from canbus.unixcan.wire import (
     CAN_EFF_FLAG,
     CAN_ERR_FLAG,
@@ -43,8 +44,9 @@ __all__ = [
     "CAN_ERR_FLAG",
     "CAN_FRAME",
     "CAN_RTR_FLAG",
-    "DEFAULT_ROOT",
     "UnixCanBus",
     "UnixCanMessage",
     "channel_folder",
+    "default_root",
+    "private_root",
 ]

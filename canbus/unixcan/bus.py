@@ -17,11 +17,12 @@ from typing import Any
 import can
 from can import BusABC, CanProtocol, Message
 
+from canbus.claim import PrivateFolderError, private_folder, user_runtime_folder
 from canbus.unixcan import peers as peer_folder
 from canbus.unixcan import wire
 from canbus.unixcan.peers import PeerTable
 
-DEFAULT_ROOT = "/tmp/pmsm-hil-can"
+ROOT_NAME = "pmsm-hil-can"
 _CHANNEL_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _SUN_PATH_MAX = 107  # sizeof(sockaddr_un.sun_path) - 1
 _SELECT_FD_LIMIT = 1024
@@ -29,10 +30,28 @@ _DONTWAIT = socket.MSG_DONTWAIT
 _node_counter = itertools.count()
 
 
+def default_root() -> Path:
+    """This user's private root of the channels: ``$PMSM_HIL_CAN_DIR``, else
+    ``$XDG_RUNTIME_DIR/pmsm-hil-can`` (systemd's per-user runtime folder), else
+    ``/tmp/pmsm-hil-can-<uid>``. Never a folder shared with other users: a channel is a bus that
+    anyone who can enter its folder can speak on."""
+    env = os.environ.get("PMSM_HIL_CAN_DIR")
+    return Path(env) if env else user_runtime_folder(ROOT_NAME)
+
+
+def private_root(root: Path) -> Path:
+    """Create ``root`` 0700 if needed and check that it is this user's own private folder (one
+    that someone else created or opened could be used to eavesdrop on or speak on every channel
+    in it); raises CanInitializationError."""
+    try:
+        return private_folder(root)
+    except PrivateFolderError as exc:
+        raise can.CanInitializationError(f"unixcan: socket folder {exc}, or set PMSM_HIL_CAN_DIR to a private folder") from None
+
+
 def channel_folder(channel: str, root: str | os.PathLike | None = None) -> Path:
     """The folder holding the node sockets of ``channel``."""
-    base = Path(root if root is not None else os.environ.get("PMSM_HIL_CAN_DIR", DEFAULT_ROOT))
-    return base / channel
+    return Path(root if root is not None else default_root()) / channel
 
 
 def _errname(err: OSError) -> str:
@@ -49,8 +68,8 @@ class UnixCanBus(BusABC):
     :param receive_own_messages: deliver this node's own sent frames back to it (``is_rx=False``).
     :param fd: allow CAN FD frames (72-byte ``canfd_frame``); a non-FD node ignores FD frames
         (counted in ``rx_fd_ignored``) as a SocketCAN raw socket without CAN_RAW_FD_FRAMES does.
-    :param socket_dir: root folder of the channels (default ``$PMSM_HIL_CAN_DIR`` or
-        ``/tmp/pmsm-hil-can``).
+    :param socket_dir: root folder of the channels (default :func:`default_root`); it must be
+        this user's and 0700 (:func:`private_root` creates it so).
     :param rescan_interval: seconds between peer-folder checks while sending (default 0.05).
     :param rcvbuf: optional SO_RCVBUF in bytes.
     """
@@ -117,8 +136,9 @@ class UnixCanBus(BusABC):
             sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
             if rcvbuf:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, int(rcvbuf))
+            private_root(self.folder.parent)
             for attempt in range(3):
-                self.folder.mkdir(parents=True, exist_ok=True)
+                self.folder.mkdir(mode=0o700, exist_ok=True)
                 with contextlib.suppress(FileNotFoundError):
                     os.unlink(self.path)  # left by a dead process that had our pid
                 try:

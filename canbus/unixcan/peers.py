@@ -200,3 +200,39 @@ class PeerTable:
     def _close(sock: socket.socket) -> None:
         with contextlib.suppress(OSError):
             sock.close()
+
+
+def remove_stale_channels(root: Path) -> list[str]:
+    """Unlink the sockets (and their filter files) of dead nodes under ``root`` and remove the
+    channel folders left empty: what SIGKILLed nodes leave behind. Returns one line per folder
+    cleaned; live nodes' sockets are left alone."""
+    done: list[str] = []
+    try:
+        folders = [d for d in root.iterdir() if d.is_dir() and not d.is_symlink()]
+    except OSError:
+        return done
+    for folder in folders:
+        stale = 0
+        for sock_path in folder.glob("*.sock"):
+            probe = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            try:
+                probe.connect(str(sock_path))
+            except ConnectionRefusedError:  # nobody bound: its node died without unlinking
+                with contextlib.suppress(OSError):
+                    sock_path.unlink()
+                    Path(filters_path(str(sock_path))).unlink(missing_ok=True)
+                    stale += 1
+            except OSError:
+                pass
+            finally:
+                probe.close()
+        for leftover in folder.glob("*.filters"):  # a filter file whose socket is gone
+            if not leftover.with_suffix("").exists():
+                leftover.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # only when empty
+            done.append(f"removed the unixcan channel {folder.name} ({stale} stale sockets) in {root}")
+            continue
+        if stale:
+            done.append(f"removed {stale} stale sockets of unixcan channel {folder.name} in {root}")
+    return done

@@ -100,7 +100,7 @@ def fault_reasons(
         add(f"stale speed samples {100 * share:.1f} %", share > THRESHOLDS["stale_sample_share"])
     rejected = _rejected_frames(plant, ctrl)
     if rejected:
-        who = "injected faults" if faults_injected else "foreign frames on the run's bus"
+        who = "injected faults" if faults_injected else "foreign, malformed or out of the sequence window"
         add(f"{rejected} frames rejected ({who})", not faults_injected)
     if faults_injected:
         injected = sum(sum(c.values()) for c in (plant.get("faults_injected", {}), ctrl.get("faults_injected", {})))

@@ -7,6 +7,8 @@ A run whose host was SIGKILLed cannot clean up after itself. Its nodes die with 
   recorded in a state file while in force, restored from it (emulator/runtime/isolation.py);
 * its shared-memory segments and recording spool in /dev/shm, named ``pmsmhil-<host pid>-…``:
   removed once that pid is gone;
+* the unixcan sockets of its SIGKILLed nodes (and their channel folders): unlinked once nobody
+  is bound to them (live runs' sockets are left alone);
 * the spec files of its nodes in the run folder (harmless; left for the post-mortem).
 """
 
@@ -16,6 +18,8 @@ import os
 import re
 from pathlib import Path
 
+from canbus.unixcan import default_root
+from canbus.unixcan.peers import remove_stale_channels
 from emulator.runtime.isolation import restore_leftovers
 
 SHM_DIR = Path("/dev/shm")
@@ -64,4 +68,7 @@ def clean_leftovers() -> list[str]:
         except OSError:
             continue
         done.append(f"removed {p} ({size / 1e6:.1f} MB) left by a killed run")
+    root = default_root()
+    if root.is_dir() and not root.is_symlink() and root.stat().st_uid == os.geteuid():
+        done += remove_stale_channels(root)
     return done

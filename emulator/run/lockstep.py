@@ -43,12 +43,13 @@ class ReplayRecord:
     ctrl_inputs: dict[int, tuple[int, int, int]]  # per answered sample k: (speed, k of the current used, current)
     reenable_ticks: set[int] | None = None  # ticks at which a host re-enable took effect
 
+    COLUMNS = ("cmd_seq", "iq_cmd", "drive_state", "ctrl_processed", "w_raw", "iq_seq_used", "iq_raw_used")
+
     @classmethod
     def from_signals(cls, path: str | Path) -> ReplayRecord:
         import pyarrow.parquet as pq
 
-        cols = ["cmd_seq", "iq_cmd", "drive_state", "ctrl_processed", "w_raw", "iq_seq_used", "iq_raw_used"]
-        tab = pq.read_table(path, columns=cols).to_pydict()
+        tab = pq.read_table(path, columns=list(cls.COLUMNS)).to_pydict()
         ds = tab["drive_state"]
         tripped = (NodeState.SAFE, NodeState.FAULT)
         reenable = {k for k in range(1, len(ds)) if ds[k] == NodeState.RUNNING and ds[k - 1] in tripped}

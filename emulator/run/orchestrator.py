@@ -12,6 +12,7 @@ the Stop is killed. Exit statuses: 0 run completed, 2 bad input, 3 a process of 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import secrets
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from canbus.auth import new_run_key
+from canbus.claim import ChannelBusyError, ChannelClaim, PrivateFolderError
 from canbus.frames import NodeState, RunCommand
 from emulator.analysis.verdict import (  # noqa: F401
     EXIT_BAD_INPUT,
@@ -178,28 +180,48 @@ def _controller_columns(sc: Scenario, opts: RunOptions) -> list[str]:
     return controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS)
 
 
-def _open_bus_choice(sc: Scenario, opts: RunOptions) -> tuple[str, str | None, dict[str, Any]]:
-    """The run's bus, opened once: one that cannot be opened is bad input, refused before any file exists."""
+def _open_bus_choice(sc: Scenario, opts: RunOptions) -> tuple[str, str | None, dict[str, Any], ChannelClaim | None]:
+    """The run's bus, opened once and claimed for the run (canbus/claim.py): one that cannot be
+    opened, or that another run holds, is bad input, refused before any file exists. Where
+    nothing chose a unixcan channel, the run takes its own (``pmsm-<pid>``): two runs started
+    at once never share one by accident."""
     from canbus.bus import BusOpenError, open_bus, resolve_bus
 
     if opts.lockstep:
-        return "virtual", "lockstep", {"interface": "virtual", "channel": "lockstep", "source": "lockstep"}
+        return "virtual", "lockstep", {"interface": "virtual", "channel": "lockstep", "source": "lockstep"}, None
     sb = {"interface": sc.bus.interface, "channel": sc.bus.channel}
     try:
         choice = resolve_bus(opts.interface, opts.channel, scenario_bus=sb)
+        if choice.interface == "unixcan" and choice.channel_source.startswith("default"):
+            choice = dataclasses.replace(choice, channel=f"pmsm-{os.getpid()}", channel_source="this run's own")
+        claim = ChannelClaim(choice.interface, choice.channel)
+    except (BusOpenError, ChannelBusyError, PrivateFolderError) as exc:
+        raise BadInputError(str(exc)) from None
+    try:
         probe = open_bus(choice.interface, choice.channel)
     except BusOpenError as exc:
+        claim.release()
         raise BadInputError(str(exc)) from None
     probe.shutdown()
     source = {"interface": choice.interface, "channel": choice.channel, "source": choice.describe()}
-    return choice.interface, choice.channel, source
+    return choice.interface, choice.channel, source, claim
 
 
 def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     """Run one scenario (paced pair, or lockstep) and write its run folder."""
+    interface, channel, bus_choice, claim = _open_bus_choice(sc, opts)
+    try:
+        return _run_claimed(sc, opts, interface, channel, bus_choice)
+    finally:
+        if claim is not None:
+            claim.release()
+
+
+def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | None,
+                 bus_choice: dict[str, Any]) -> RunOutcome:  # fmt: skip
+    """:func:`run` once its bus is claimed."""
     from emulator.run.collect import collect_run
 
-    interface, channel, bus_choice = _open_bus_choice(sc, opts)
     cleaned = clean_leftovers()  # a killed run's isolation and shared memory, before this run takes its own
     for line in cleaned:
         print(f"note: {line}", file=sys.stderr)

@@ -13,11 +13,33 @@ from emulator.run.scenario import ScenarioError, load_scenario
 COMPARED = ["w", "theta", "i_d", "i_q", "iq_cmd", "u_d", "u_q", "speed_raw", "id_raw", "iq_raw", "iqref_raw"]
 
 
+NEEDED = ["k", "late", *COMPARED, *ReplayRecord.COLUMNS]
+
+
+def _check_signals(path: Path) -> None:
+    """A signals.parquet a replay can use, or ScenarioError with one line (empty, truncated, not
+    Parquet, columns missing: a damaged or foreign file)."""
+    import pyarrow as pa
+
+    try:
+        names = pq.read_schema(path).names
+        rows = pq.ParquetFile(path).metadata.num_rows
+    except (OSError, pa.ArrowException) as exc:
+        raise ScenarioError(f"{path}: cannot be read as Parquet ({str(exc).splitlines()[0]}): the run folder is "
+                            "damaged") from None  # fmt: skip
+    missing = [c for c in dict.fromkeys(NEEDED) if c not in names]
+    if missing:
+        raise ScenarioError(f"{path}: lacks the columns {', '.join(missing)}: not the signals of a pmsm-hil run")
+    if rows == 0:
+        raise ScenarioError(f"{path}: holds no ticks: nothing to replay")
+
+
 def replay_signals(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """(recorded signals, replayed signals) of a run folder."""
     run_dir = Path(run_dir)
     if not (run_dir / "signals.parquet").exists():
         raise ScenarioError(f"{run_dir}: not a run folder (no signals.parquet)")
+    _check_signals(run_dir / "signals.parquet")
     sc = load_scenario(run_dir / "scenario.yaml")
     rec = ReplayRecord.from_signals(run_dir / "signals.parquet")
     replayed = lockstep_signals(sc, replay=rec)

@@ -67,7 +67,7 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
     faults = json.loads((run_dir / "faults.json").read_text())
     verdict = faults["status"]
     assert verdict["status"] == "completed-with-faults"
-    assert any("foreign frames on the run's bus" in r for r in verdict["failing"]), verdict
+    assert any("frames rejected (foreign" in r for r in verdict["failing"]), verdict
     assert faults["plant"]["rx_run_control_rejected"] == 2 and faults["controller"]["rx_run_control_rejected"] == 2
     assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 15000  # the Stop did not stop it
     checks = faults["controller"]["sequence_checks"]

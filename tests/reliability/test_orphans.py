@@ -31,6 +31,13 @@ def _gone_within(pids: list[int], seconds: float) -> list[int]:
     return alive
 
 
+def _argv(pid: int) -> list[str]:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+    except OSError:
+        return []
+
+
 def _state(pid: int) -> str:
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -49,12 +56,15 @@ def test_the_nodes_and_the_viz_die_with_their_host(tmp_path, how):
                         "--interface", "unixcan", "--set", "realtime.isolate=false")  # fmt: skip
     run_dir = _wait_running(out_dir)
     children = _child_pids(p.pid)
-    assert len(children) >= 3  # plant, controller, viz (and what they started)
+    nodes = [pid for pid in children if "emulator.run.node_process" in _argv(pid)]
+    viz = [pid for pid in children if "viz.process" in _argv(pid)]
+    assert len(nodes) == 2 and len(viz) == 1
     t_kill = time.monotonic()
     os.kill(p.pid, how)  # the host only: not its process group
-    left = _gone_within(children, 1.0 if how == signal.SIGKILL else 10.0)
-    print(f"children gone {time.monotonic() - t_kill:.2f} s after {how.name}")
-    assert not left, f"still running after the host got {how.name}: {left}"
+    left = _gone_within(nodes, 1.0 if how == signal.SIGKILL else 10.0)
+    print(f"nodes gone {time.monotonic() - t_kill:.2f} s after {how.name}")
+    assert not left, f"nodes still running after the host got {how.name}: {left}"
+    assert not _gone_within(children, 10.0)  # the viz too, once it has closed its recording
     p.communicate(timeout=30)
     print(f"host reaped {time.monotonic() - t_kill:.2f} s after {how.name}")
     if how == signal.SIGKILL:
@@ -85,3 +95,22 @@ def test_isolation_left_by_a_killed_host_is_restored_by_the_doctor(tmp_path, kth
     assert plant_cpu in os.sched_getaffinity(kthreadd_on_every_cpu)
     assert not iso_mod.state_file(plant_cpu).exists()
     _same_where_both_exist(before, _snapshot())
+
+
+def test_the_doctor_removes_the_sockets_of_killed_nodes_and_spares_live_ones():
+    import can
+
+    from canbus.unixcan import channel_folder
+
+    ch = channel()
+    code = f"import can, time\nb = can.Bus(interface='unixcan', channel={ch!r})\nprint(b.path, flush=True)\ntime.sleep(60)\n"
+    node = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    dead_path = node.stdout.readline().strip()
+    node.kill()  # SIGKILL: its socket file stays, nobody bound to it
+    node.wait()
+    with can.Bus(interface="unixcan", channel=ch + "-live") as live:
+        assert Path(dead_path).exists()
+        out = _doctor()
+        assert out.returncode == 0 and f"removed the unixcan channel {ch} (1 stale sockets)" in out.stdout, out.stdout
+        assert not channel_folder(ch).exists()
+        assert Path(live.path).exists()  # a live node's socket stays

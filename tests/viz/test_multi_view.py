@@ -66,7 +66,7 @@ def test_view_without_display_prints_the_command_and_returns_2(tmp_path: Path, m
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no display" in err[0] and str(rrd.resolve()) in err[0]
     assert Path(viewer_command(rrd)[0]).name == "rerun"
-    assert view(tmp_path / "nothing-here") == 1
+    assert view(tmp_path / "nothing-here") == 2  # bad input
     # The module entry point behaves the same in a real process.
     r = run_py("-m", "viz.view", str(run), env=no_display_env())
     assert r.returncode == 2 and str(rrd.resolve()) in r.stderr

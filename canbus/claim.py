@@ -1,0 +1,79 @@
+"""One run per channel: a run claims its bus channel for as long as it runs.
+
+Two runs on one channel read each other's feedback and commands and wreck each other. A run takes
+an exclusive ``flock`` on ``<lock folder>/<interface>-<channel>.lock`` (this user's private
+folder: ``$XDG_RUNTIME_DIR/pmsm-hil-locks`` or ``/tmp/pmsm-hil-locks-<uid>``, 0700 and checked)
+and holds it until it ends; a second run on the same channel is refused with the holder's pid.
+The kernel drops the lock when its holder dies, however it dies: a killed run never leaves a
+channel claimed. Runs of other users, and other programs on a SocketCAN interface, are not seen:
+the claim is between the runs of this project.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import re
+import stat
+from pathlib import Path
+
+
+class ChannelBusyError(RuntimeError):
+    """The channel is claimed by another run; ``str()`` is one line for the user."""
+
+
+class PrivateFolderError(RuntimeError):
+    """A folder that must be this user's private one is not; ``str()`` says which and why."""
+
+
+def private_folder(path: Path) -> Path:
+    """Create ``path`` 0700 if needed and check it is this user's own private folder: a real
+    folder (not a symlink), owned by the effective uid, no access for group or others."""
+    with contextlib.suppress(FileExistsError):
+        os.makedirs(path, mode=0o700)
+    st = os.lstat(path)
+    if not stat.S_ISDIR(st.st_mode):
+        raise PrivateFolderError(f"{path} is not a folder (a symlink or a file)")
+    if st.st_uid != os.geteuid() or st.st_mode & 0o077:
+        raise PrivateFolderError(
+            f"{path} is owned by uid {st.st_uid} with mode {stat.S_IMODE(st.st_mode):04o}; it must be "
+            f"yours (uid {os.geteuid()}) and 0700: remove it"
+        )
+    return path
+
+
+def user_runtime_folder(name: str) -> Path:
+    """``$XDG_RUNTIME_DIR/<name>`` where there is one, else ``/tmp/<name>-<uid>`` (not created)."""
+    xdg = os.environ.get("XDG_RUNTIME_DIR")
+    if xdg and os.path.isdir(xdg):
+        return Path(xdg) / name
+    return Path("/tmp") / f"{name}-{os.geteuid()}"
+
+
+class ChannelClaim:
+    """The exclusive claim of one run on ``interface``/``channel``; :meth:`release` ends it."""
+
+    def __init__(self, interface: str, channel: str | None, folder: Path | None = None) -> None:
+        self.name = f"{interface}/{channel}"
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{interface}-{channel}")
+        root = private_folder(folder or user_runtime_folder("pmsm-hil-locks"))
+        self.path = root / f"{safe}.lock"
+        self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(self._fd)
+            self._fd = None
+            raise ChannelBusyError(
+                f"bus {self.name} is in use by another pmsm-hil run (pid {holder}): give this run another "
+                "--channel, or leave it to choose its own"
+            ) from None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing drops the flock
+            self._fd = None

@@ -1,0 +1,105 @@
+"""A run's verdict tells the truth (emulator/analysis/verdict.py): every run-time fault that used to
+end in "completed", exit 0, now says what happened, and its folder stays complete and readable
+by the ecosystem's own readers."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import can
+import pyarrow.parquet as pq
+import pytest
+
+from tests.conftest import run_cli
+from tests.pair.test_pair import _child_pids, _start, _wait_running, channel
+
+
+def _verdict(run_dir: Path) -> dict:
+    timing = json.loads((run_dir / "timing.json").read_text())["verdict"]
+    faults = json.loads((run_dir / "faults.json").read_text())["status"]
+    assert timing == faults  # one verdict, in both files
+    head = (run_dir / "summary.md").read_text().splitlines()[2]
+    assert f"status {timing['status']}" in head, head  # and in the summary's first line
+    return timing
+
+
+def _readable(run_dir: Path, ticks: int) -> None:
+    """The files a user opens with the ecosystem's tools open, whole."""
+    from viz.rrd_read import read_scalars
+
+    assert pq.read_table(run_dir / "signals.parquet").num_rows == ticks
+    with can.BLFReader(str(run_dir / "bus.blf")) as blf:
+        assert sum(1 for _ in blf) > 0
+    if (run_dir / "recording.rrd").exists():
+        series = read_scalars(run_dir / "recording.rrd")
+        ks, _ = series[next(p for p in series if p.endswith("/w") or "speed" in p)]
+        assert ks.max() == ticks - 1  # the recording reaches the last tick
+
+
+def _kill_child(p, match: str, sig: int) -> None:
+    for pid in _child_pids(p.pid):
+        if match in Path(f"/proc/{pid}/cmdline").read_text().split("\0"):
+            os.kill(pid, sig)
+            return
+    raise AssertionError(f"no child {match}")
+
+
+def test_a_viz_killed_mid_run_has_its_recording_rebuilt_and_said(tmp_path):
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "2", "--viz", "save", "--channel", channel(),
+                        "--interface", "unixcan", "--fail-on-faults", "never")  # fmt: skip
+    run_dir = _wait_running(out_dir)
+    time.sleep(0.5)
+    _kill_child(p, "viz.process", signal.SIGKILL)
+    _out, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    v = _verdict(run_dir)
+    assert v["status"] == "completed-with-faults"
+    assert any("recording.rrd rebuilt from the rings" in r for r in v["reasons"]), v
+    _readable(run_dir, 20000)
+
+
+def test_a_plant_stopped_mid_run_is_a_failed_run(tmp_path):
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3", "--viz", "off", "--channel", channel(),
+                        "--interface", "unixcan")  # fmt: skip
+    run_dir = _wait_running(out_dir)
+    time.sleep(0.5)
+    _kill_child(p, "plant", signal.SIGTERM)
+    _out, err = p.communicate(timeout=300)
+    assert p.returncode == 3, err
+    v = _verdict(run_dir)
+    assert v["status"] == "failed" and "the plant stopped at tick" in v["reasons"][0] and "of 30000" in v["reasons"][0]
+    assert "pmsm-hil: failed: the plant stopped at tick" in err
+
+
+@pytest.mark.parametrize("policy, rc", [("auto", 1), ("never", 0)])
+def test_a_controller_stalled_past_the_end_is_stopped_counted_and_fails_the_run(tmp_path, policy, rc):
+    """It hangs from 0.1 s for 3 s of a 0.5 s run: the drive is off 80 % of the run, the controller
+    ignores the Stop and is terminated, and still writes its counters."""
+    code, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.5", "--viz", "off", "--channel", channel(),
+                                 "--interface", "unixcan", "--fail-on-faults", policy,
+                                 "--set", "faults.controller_stall={at_s: 0.1, duration_ms: 3000}")  # fmt: skip
+    assert code == rc, out
+    v = _verdict(run_dir)
+    assert v["status"] == "completed-with-faults"
+    assert any(r.startswith("drive safe or gated off") for r in v["failing"]), v
+    assert any("did not stop at the host's Stop (terminated" in r for r in v["failing"]), v
+    faults = json.loads((run_dir / "faults.json").read_text())
+    assert faults["controller"]["samples"] > 900  # its counters survived (0.1 s answered before the hang)
+    _readable(run_dir, 5000)
+
+
+def test_a_lockstep_run_is_judged_but_its_faults_do_not_fail_it_by_default(tmp_path):
+    code, out, run_dir = run_cli(tmp_path, "paper_dist", "--lockstep", "--duration", "0.3", "--viz", "off",
+                                 "--set", "faults.corrupt_probability=0.02", "--set", "faults.corrupt_kinds=[bad_counter]")  # fmt: skip
+    assert code == 0, out
+    v = _verdict(run_dir)
+    assert v["status"] == "completed-with-faults" and v["exit_code"] == 0
+    assert any("frames rejected (injected faults)" in r for r in v["reasons"]), v
+    code, out, _ = run_cli(tmp_path, "paper_dist", "--lockstep", "--duration", "0.3", "--viz", "off",
+                           "--set", "faults.corrupt_probability=0.02", "--set", "faults.corrupt_kinds=[bad_counter]",
+                           "--fail-on-faults", "always")  # fmt: skip
+    assert code == 1, out
