@@ -90,7 +90,8 @@ def run_realtime(cases: list[Case], out: Path, progress: bool) -> list[CaseResul
     results = []
     for case in tqdm(cases, desc="bench (real time)", unit="run", disable=not progress, leave=False):
         sc = load_case_scenario(case)
-        res = run(sc, RunOptions(out=runs_dir, viz="off", progress=False, quiet=True))
+        # a run with faults (a watchdog trip on a noisy machine) is still a result: its verdict goes in the row
+        res = run(sc, RunOptions(out=runs_dir, viz="off", progress=False, quiet=True, fail_on_faults="never"))
         if res.status != 0:
             raise RuntimeError(f"{case.key}: the real-time run ended with status {res.status}: {res.message}")
         tab = pq.read_table(res.run_dir / "signals.parquet")
@@ -116,6 +117,7 @@ def realtime_row(timing: dict[str, Any], run_dir: Path) -> dict[str, Any]:
         "rt.ctrl_exec_p99_us": c_exec.get("p99"),
         "rt.response_p50_us": c_late.get("p50"),
         "rt.response_p99_us": c_late.get("p99"),
+        "rt.status": (timing.get("verdict") or {}).get("status"),
         "rt.run_dir": str(run_dir),
     }
 

@@ -21,19 +21,10 @@ from pathlib import Path
 from canbus.unixcan import default_root
 from canbus.unixcan.peers import remove_stale_channels
 from emulator.runtime.isolation import restore_leftovers
+from emulator.runtime.lifeline import process_alive
 
 SHM_DIR = Path("/dev/shm")
 _OWNED = re.compile(r"^pmsmhil-(\d+)-")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # someone else's live process
-    return True
 
 
 def stale_segments() -> list[Path]:
@@ -49,7 +40,7 @@ def stale_segments() -> list[Path]:
             mine = p.stat().st_uid == os.geteuid()
         except OSError:
             continue
-        if m and mine and not _alive(int(m.group(1))):
+        if m and mine and not process_alive(int(m.group(1))):
             out.append(p)
     return out
 

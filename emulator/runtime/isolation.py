@@ -31,6 +31,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from emulator.runtime.lifeline import process_alive
+
 PF_KTHREAD = 0x00200000  # include/linux/sched.h: "I am a kernel thread"
 PF_NO_SETAFFINITY = 0x04000000  # "Userland is not allowed to meddle with cpus_mask" (per-CPU kthreads)
 WQ_CPUMASK = Path("/sys/devices/virtual/workqueue/cpumask")
@@ -255,16 +257,6 @@ def _same_kthread(pid: int, comm: str) -> bool:
     return now is not None and bool(flags & PF_KTHREAD) and now.split("-")[0] == comm.split("-")[0]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def restore_leftovers() -> list[Isolation]:
     """Undo the moves recorded by runs whose process is gone (a SIGKILLed run); returns what
     was undone. Records of a live owner (a run going on now) are left alone."""
@@ -276,7 +268,7 @@ def restore_leftovers() -> list[Isolation]:
         except (OSError, ValueError, KeyError, TypeError):
             f.unlink(missing_ok=True)  # unreadable: nothing can be undone from it
             continue
-        if iso.owner and iso.owner != os.getpid() and _alive(iso.owner):
+        if iso.owner and iso.owner != os.getpid() and process_alive(iso.owner):
             continue
         restore(iso)
         done.append(iso)

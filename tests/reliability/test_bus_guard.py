@@ -77,3 +77,17 @@ def test_the_socket_folder_is_private_and_a_foreign_one_is_refused(tmp_path, mon
     _out, err = p.communicate(timeout=120)
     assert p.returncode == 2 and len(err.strip().splitlines()) == 1 and "0700" in err, err
     assert not list(shared.iterdir())  # no socket was made in it
+
+
+def test_a_socket_folder_made_by_another_user_is_refused(tmp_path, monkeypatch):
+    """The pre-created-folder attack: another user makes the folder first (0700, so the mode
+    alone would pass) and could read every frame sent into it."""
+    if os.geteuid() != 0:
+        pytest.skip("making a folder owned by another user needs root")
+    theirs = tmp_path / "theirs"
+    theirs.mkdir(mode=0o700)
+    os.chown(theirs, 65534, 65534)
+    monkeypatch.setenv("PMSM_HIL_CAN_DIR", str(theirs))
+    with pytest.raises(can.CanInitializationError, match="is owned by uid 65534"):
+        can.Bus(interface="unixcan", channel="x")
+    assert not list(theirs.iterdir())

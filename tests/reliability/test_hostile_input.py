@@ -170,3 +170,45 @@ def test_a_full_disk_stops_cleanly_with_what_fits_and_nothing_in_dev_shm(tmp_pat
         assert not [s for s in Path("/dev/shm").iterdir() if s.name.startswith(f"pmsmhil-{p.pid}-")]
     finally:
         subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_run_does_not_read_a_device_either(tmp_path, capsys):
+    _one_line_refusal(capsys, ["run", "/dev/zero", "--lockstep", "--out", str(tmp_path / "runs")], 2,
+                      "not a regular file", tmp_path / "runs")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def a_run_folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rf") / "runs"
+    assert main(["run", PAPER, "--lockstep", "--viz", "off", "--duration", "0.01", "--out", str(out), "--quiet"]) == 0
+    (run_dir,) = out.iterdir()
+    return run_dir
+
+
+@pytest.mark.parametrize("damage, text", [
+    ("empty", "cannot be read as Parquet"),
+    ("truncated", "cannot be read as Parquet"),
+    ("columnless", "lacks the columns k, late"),
+    ("rowless", "holds no ticks"),
+    ("missing", "not a run folder (no signals.parquet)"),
+])  # fmt: skip
+def test_replay_of_a_damaged_run_folder_is_refused_in_one_line(tmp_path, capsys, a_run_folder, damage, text):
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(a_run_folder, run_dir)
+    sig = run_dir / "signals.parquet"
+    if damage == "empty":
+        sig.write_bytes(b"")
+    elif damage == "truncated":
+        sig.write_bytes(sig.read_bytes()[:4000])
+    elif damage == "columnless":
+        pq.write_table(pa.table({"x": [1, 2]}), sig)
+    elif damage == "rowless":
+        pq.write_table(pq.read_table(sig).slice(0, 0), sig)
+    else:
+        sig.unlink()
+    _one_line_refusal(capsys, ["replay", str(run_dir)], 2, text)

@@ -40,22 +40,24 @@ def _readable(run_dir: Path, ticks: int) -> None:
         assert ks.max() == ticks - 1  # the recording reaches the last tick
 
 
-def _kill_child(p, match: str, sig: int) -> None:
-    for pid in _child_pids(p.pid):
-        if match in Path(f"/proc/{pid}/cmdline").read_text().split("\0"):
-            os.kill(pid, sig)
-            return
-    raise AssertionError(f"no child {match}")
+def _run_and_signal_a_child(tmp_path, match: str, sig: int, *args: str) -> tuple[int, str, Path]:
+    """A real-time paper_dist run; 0.5 s into it the child whose argv holds ``match`` gets ``sig``.
+    Returns (exit status, stderr, run folder)."""
+    p, out_dir = _start(tmp_path, "paper_dist", "--channel", channel(), "--interface", "unixcan", *args)
+    run_dir = _wait_running(out_dir)
+    time.sleep(0.5)
+    child = next((pid for pid in _child_pids(p.pid) if match in Path(f"/proc/{pid}/cmdline").read_text().split("\0")),
+                 None)  # fmt: skip
+    assert child is not None, f"no child {match}"
+    os.kill(child, sig)
+    _out, err = p.communicate(timeout=300)
+    return p.returncode, err, run_dir
 
 
 def test_a_viz_killed_mid_run_has_its_recording_rebuilt_and_said(tmp_path):
-    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "2", "--viz", "save", "--channel", channel(),
-                        "--interface", "unixcan", "--fail-on-faults", "never")  # fmt: skip
-    run_dir = _wait_running(out_dir)
-    time.sleep(0.5)
-    _kill_child(p, "viz.process", signal.SIGKILL)
-    _out, err = p.communicate(timeout=300)
-    assert p.returncode == 0, err
+    rc, err, run_dir = _run_and_signal_a_child(tmp_path, "viz.process", signal.SIGKILL, "--duration", "2",
+                                               "--viz", "save", "--fail-on-faults", "never")  # fmt: skip
+    assert rc == 0, err
     v = _verdict(run_dir)
     assert v["status"] == "completed-with-faults"
     assert any("recording.rrd rebuilt from the rings" in r for r in v["reasons"]), v
@@ -63,13 +65,8 @@ def test_a_viz_killed_mid_run_has_its_recording_rebuilt_and_said(tmp_path):
 
 
 def test_a_plant_stopped_mid_run_is_a_failed_run(tmp_path):
-    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3", "--viz", "off", "--channel", channel(),
-                        "--interface", "unixcan")  # fmt: skip
-    run_dir = _wait_running(out_dir)
-    time.sleep(0.5)
-    _kill_child(p, "plant", signal.SIGTERM)
-    _out, err = p.communicate(timeout=300)
-    assert p.returncode == 3, err
+    rc, err, run_dir = _run_and_signal_a_child(tmp_path, "plant", signal.SIGTERM, "--duration", "3", "--viz", "off")
+    assert rc == 3, err
     v = _verdict(run_dir)
     assert v["status"] == "failed" and "the plant stopped at tick" in v["reasons"][0] and "of 30000" in v["reasons"][0]
     assert "pmsm-hil: failed: the plant stopped at tick" in err
@@ -103,3 +100,15 @@ def test_a_lockstep_run_is_judged_but_its_faults_do_not_fail_it_by_default(tmp_p
                            "--set", "faults.corrupt_probability=0.02", "--set", "faults.corrupt_kinds=[bad_counter]",
                            "--fail-on-faults", "always")  # fmt: skip
     assert code == 1, out
+
+
+def test_a_real_time_run_with_injected_bus_faults_has_a_whole_folder_and_says_so(tmp_path):
+    from tests.pair.test_pair import FAULTS
+
+    code, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "1", "--viz", "save", "--channel", channel(),
+                                 "--interface", "unixcan", *FAULTS, "--fail-on-faults", "never")  # fmt: skip
+    assert code == 0, out
+    v = _verdict(run_dir)
+    assert v["status"] == "completed-with-faults"
+    assert any("frame faults injected" in r for r in v["reasons"]) and v["processes"]["viz"]["finished"], v
+    _readable(run_dir, 10000)
