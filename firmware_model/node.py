@@ -253,7 +253,7 @@ class ControllerNode:
         row += [v * s for v, s in zip(self.ctrl.telemetry(), self._tele_scale, strict=True)]
         t_recv_us = (t_recv_ns - t0) * 1e-3 if t0 else 0.0
         t_send_us = (t_send - t0) * 1e-3 if t0 else 0.0
-        rejected = self.rx_bad + self.speed_seq.out_of_window + self.current_seq.out_of_window
+        rejected = self.rx_bad + self.speed_seq.out_of_window + self.current_seq.out_of_window + self.run_control.rejected
         row += [sat, t_recv_us, t_send_us, t_send_us - t_recv_us, self.feedback_timeouts, rejected]
         self.ring.write_row(k, row)
 

@@ -95,7 +95,7 @@ PLANT_SIGNALS: tuple[Signal, ...] = (
     _S("missed_periods", "count", "/timing/misses/plant/missed_periods", "plant missed periods", "step"),
     _S("overruns", "count", "/timing/misses/plant/overruns", "plant overruns", "step"),
     _S("rx_frames", "count", "/bus/counters/rx_frames", "plant rx frames", "step"),
-    _S("rx_bad", "count", "/bus/dropped/rx_bad", "plant rx bad frames", "step"),
+    _S("rx_bad", "count", "/bus/dropped/rx_bad", "plant rx rejected frames (malformed, foreign IDs, sequence out of range, unsigned RunControl)", "step"),
     _S("tx_dropped", "count", "/bus/dropped/tx_dropped", "plant tx dropped", "step"),
     _S("faults_injected", "count", "/bus/dropped/faults_injected", "faults injected", "step"),
     _S("t_start_us", "µs", "/timing/plant/clock/t_start_us", "plant tick start since T0", visible=False),
@@ -139,7 +139,7 @@ CONTROLLER_TAIL: tuple[Signal, ...] = (
     _S("exec_us", "µs", "/timing/ctrl/exec_us", "controller execution, rx to send", "spiky", stored="ctrl_exec_us"),
     _S("feedback_timeouts", "count", "/timing/misses/ctrl/feedback_timeouts", "feedback timeouts", "step",
        stored="ctrl_feedback_timeouts"),
-    _S("rx_bad", "count", "/bus/dropped/ctrl_rx_bad", "controller rx rejected frames (malformed, or out of the sequence window)", "step", stored="ctrl_rx_bad"),
+    _S("rx_bad", "count", "/bus/dropped/ctrl_rx_bad", "controller rx rejected frames (malformed, out of the sequence window, unsigned RunControl)", "step", stored="ctrl_rx_bad"),
 )
 CONTROLLER_SIGNALS: tuple[Signal, ...] = CONTROLLER_BASE + CONTROLLER_FIELDS + CONTROLLER_TAIL
 

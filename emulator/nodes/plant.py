@@ -282,6 +282,8 @@ class PlantNode:
             self.rx_run_control += 1
             if self.run_control.accept(msg.data, msg.dlc):
                 self._run_control(k, msg.data[0])
+            else:
+                self.rx_bad += 1  # not the host's: counted, and shown in the recording with the others
         elif fid in (frames.SPEED_FEEDBACK.frame_id, frames.CURRENT_FEEDBACK.frame_id, self._pst.frame_id):
             self.rx_bad += 1  # another node speaking with the plant's IDs
             self.rx_impostor += 1
