@@ -7,7 +7,7 @@ The host and the nodes of one run share a 128-bit run key, handed to each node i
 32 bits of BLAKE2s keyed with the run key over its Command, Counter and Arg bytes; a node acts on
 a RunControl only when the MAC matches and its Counter is ahead of the last one accepted (mod 256,
 by less than half the range), so a recorded frame replayed later is refused too. Without a key
-(lockstep, tools, tests that play the host) every RunControl is accepted, as before.
+(lockstep, tools, tests that play the host) every RunControl is accepted.
 """
 
 from __future__ import annotations

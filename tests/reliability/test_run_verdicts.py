@@ -1,6 +1,6 @@
-"""A run's verdict tells the truth (emulator/analysis/verdict.py): every run-time fault that used to
-end in "completed", exit 0, now says what happened, and its folder stays complete and readable
-by the ecosystem's own readers."""
+"""A run's verdict tells the truth (emulator/analysis/verdict.py): a viz killed, a plant stopped, a
+controller hung past the end, injected faults — each run says what happened, in its exit status
+and its files, and its folder stays complete and readable by the ecosystem's own readers."""
 
 from __future__ import annotations
 
