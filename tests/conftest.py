@@ -12,10 +12,19 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 
 
+def noise_proof(args: tuple[str, ...] | list[str]) -> list[str]:
+    """A test run's arguments with ``--fail-on-faults never`` unless the test chose a policy: a
+    noisy machine may trip the drive's watchdog or make commands late (a fault the verdict names
+    and a real-time run's exit status may carry), and a test of anything else must not depend on
+    that. The tests of the verdict itself pass their policy."""
+    return list(args) if "--fail-on-faults" in args else [*args, "--fail-on-faults", "never"]
+
+
 def run_cli(tmp_path: Path, *args: str, timeout: float = 300) -> tuple[int, str, Path | None]:
-    """`pmsm-hil run ...` as a real process; returns (status, stdout+stderr, run folder or None)."""
+    """`pmsm-hil run ...` as a real process (:func:`noise_proof`); returns (status,
+    stdout+stderr, run folder or None)."""
     out_dir = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "emulator.cli", "run", *args, "--out", str(out_dir), "--quiet"]
+    cmd = [sys.executable, "-m", "emulator.cli", "run", *noise_proof(args), "--out", str(out_dir), "--quiet"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO)
     dirs = sorted(out_dir.glob("*")) if out_dir.exists() else []
     return p.returncode, p.stdout + p.stderr, (dirs[-1] if dirs else None)

@@ -202,6 +202,9 @@ class PeerTable:
             sock.close()
 
 
+STALE_FILTERS_S = 10.0  # [s] a filter file without its socket for this long belongs to a dead node
+
+
 def remove_stale_channels(root: Path) -> list[str]:
     """Unlink the sockets (and their filter files) of dead nodes under ``root`` and remove the
     channel folders left empty: what SIGKILLed nodes leave behind. Returns one line per folder
@@ -226,9 +229,12 @@ def remove_stale_channels(root: Path) -> list[str]:
                 pass
             finally:
                 probe.close()
-        for leftover in folder.glob("*.filters"):  # a filter file whose socket is gone
-            if not leftover.with_suffix("").exists():
-                leftover.unlink(missing_ok=True)
+        for leftover in folder.glob("*.filters"):  # a filter file whose socket is gone (for a while:
+            try:  # a node writes its filters just before it binds)
+                if not leftover.with_suffix("").exists() and time.time() - leftover.stat().st_mtime > STALE_FILTERS_S:
+                    leftover.unlink()
+            except OSError:
+                pass
         with contextlib.suppress(OSError):
             folder.rmdir()  # only when empty
             done.append(f"removed the unixcan channel {folder.name} ({stale} stale sockets) in {root}")

@@ -223,8 +223,8 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
     from emulator.run.collect import collect_run
 
     cleaned = clean_leftovers()  # a killed run's isolation and shared memory, before this run takes its own
-    for line in cleaned:
-        print(f"note: {line}", file=sys.stderr)
+    for line in cleaned:  # information, not an error: stdout, with the run's other output
+        print(f"note: {line}")
     run_dir = make_run_dir(opts.out, sc)
     try:
         write_scenario(run_dir / "scenario.yaml", sc)

@@ -45,7 +45,8 @@ def _shm_mapped(pid: int) -> set[str]:
 def test_each_node_maps_only_its_own_shared_memory_and_the_start_time(tmp_path):
     out_dir = tmp_path / "runs"
     cmd = [sys.executable, "-m", "emulator.cli", "run", "paper_dist", "--duration", "4", "--viz", "off",
-           "--interface", "unixcan", "--channel", f"shm-{uuid.uuid4().hex[:6]}", "--out", str(out_dir), "--quiet"]  # fmt: skip
+           "--interface", "unixcan", "--channel", f"shm-{uuid.uuid4().hex[:6]}", "--out", str(out_dir), "--quiet",
+           "--fail-on-faults", "never"]  # fmt: skip
     p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         plant, ctrl = _node_pid(p.pid, "plant"), _node_pid(p.pid, "controller")

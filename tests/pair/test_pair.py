@@ -22,7 +22,7 @@ import pytest
 
 from emulator.run.lockstep import compare_runs
 from emulator.run.replay import COMPARED, replay_signals
-from tests.conftest import REPO, run_cli
+from tests.conftest import REPO, noise_proof, run_cli
 
 RUN_FILES = ("scenario.yaml", "signals.parquet", "metrics.json", "timing.json", "bus.blf", "summary.md")
 
@@ -111,7 +111,7 @@ def test_lockstep_run_reaches_the_reference(tmp_path):
 
 def _start(tmp_path, *args):
     out_dir = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "emulator.cli", "run", *args, "--out", str(out_dir), "--quiet"]
+    cmd = [sys.executable, "-m", "emulator.cli", "run", *noise_proof(args), "--out", str(out_dir), "--quiet"]
     p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)  # fmt: skip
     return p, out_dir

@@ -128,12 +128,18 @@ def test_an_output_path_that_cannot_hold_a_run_folder_is_status_4(tmp_path, caps
 @pytest.mark.parametrize("duration", ["0.001", "0.02"])
 def test_the_shortest_real_time_runs_complete(tmp_path, duration):
     """A run shorter than the start-up rehearsal: the rehearsal is bounded by the run's length."""
+    import json
+
     from tests.pair.test_pair import channel, run_cli
 
+    # ten ticks: two late commands are 20 % of the run, a fault the verdict may fail; the point
+    # here is that the run completes, every tick of it
     rc, out, run_dir = run_cli(tmp_path, PAPER, "--duration", duration, "--viz", "off", "--channel", channel(),
-                               "--interface", "unixcan")  # fmt: skip
+                               "--interface", "unixcan", "--fail-on-faults", "never")  # fmt: skip
     assert rc == 0, out
-    assert (run_dir / "signals.parquet").exists()
+    verdict = json.loads((run_dir / "timing.json").read_text())["verdict"]
+    assert verdict["status"] in ("completed", "completed-with-faults"), verdict
+    assert json.loads((run_dir / "timing.json").read_text())["ticks"] == round(float(duration) / 1e-4)
 
 
 def test_a_full_disk_stops_cleanly_with_what_fits_and_nothing_in_dev_shm(tmp_path):
