@@ -259,7 +259,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     for line in done:
         print(line)
     if not done:
-        print("nothing left by a killed run (no isolation in force, no stale shared memory)")
+        print("nothing left by a killed run (no CPU isolation left moved, no stale shared memory or sockets)")
     return 0
 
 

@@ -69,6 +69,11 @@ class Design:
         return 2.0 * (1.0 - p), (1.0 - p) ** 2 / self.Ts
 
 
+def chi_of(p: float, psi_f: float, J: float) -> float:
+    """χ = 3·p·ψf/(2·J) [rad/s² per A]: the speed loop's gain from i_q to dω/dt."""
+    return 3.0 * p * psi_f / (2.0 * J)
+
+
 def _num(v: object, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
         raise ValueError(f"{what} must be a finite number, got {v!r}")
@@ -99,7 +104,7 @@ def resolve(name: str, controller_cfg: dict | None, motor_cfg: dict, Ts: float, 
     for k in ("psi_f", "p", "J"):
         if motor[k] <= 0.0:
             raise ValueError(f"motor_cfg[{k!r}] must be > 0, got {motor[k]}")
-    chi = 3.0 * motor["p"] * motor["psi_f"] / (2.0 * motor["J"])
+    chi = chi_of(motor["p"], motor["psi_f"], motor["J"])
     if not CHI_RANGE[0] <= chi <= CHI_RANGE[1]:
         raise ValueError(f"χ = 3pψf/(2J) = {chi:.4g} rad/s²/A is outside the supported [{CHI_RANGE[0]:g}, {CHI_RANGE[1]:g}]")
 

@@ -33,6 +33,13 @@ def filters_path(sock_path: str) -> str:
     return sock_path + FILTERS_SUFFIX
 
 
+def unlink_socket(sock_path: str) -> None:
+    """Remove a dead node's socket file and its filter file (raises OSError for the socket)."""
+    os.unlink(sock_path)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(filters_path(sock_path))
+
+
 def write_filters(sock_path: str, filters: list[dict[str, Any]] | None) -> None:
     """Publish (or, with None, withdraw) a node's receive filters, atomically."""
     path = filters_path(sock_path)
@@ -189,9 +196,7 @@ class PeerTable:
     def unlink_stale(self, path: str, ino: int | None) -> None:
         try:
             if ino is None or os.stat(path).st_ino == ino:  # not replaced by a new node meanwhile
-                os.unlink(path)
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(filters_path(path))
+                unlink_socket(path)
                 self.stale_removed += 1
         except OSError:
             pass
@@ -222,8 +227,7 @@ def remove_stale_channels(root: Path) -> list[str]:
                 probe.connect(str(sock_path))
             except ConnectionRefusedError:  # nobody bound: its node died without unlinking
                 with contextlib.suppress(OSError):
-                    sock_path.unlink()
-                    Path(filters_path(str(sock_path))).unlink(missing_ok=True)
+                    unlink_socket(str(sock_path))
                     stale += 1
             except OSError:
                 pass

@@ -27,6 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from canbus.e2e import SEQ_CONFIRM
+from canbus.frames import NodeState
+
 EXIT_COMPLETED, EXIT_FAULTS, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 FAIL_POLICIES = ("auto", "always", "never")  # auto: beyond-threshold faults fail real-time runs only
 
@@ -35,7 +38,6 @@ THRESHOLDS: dict[str, float] = {
     "late_command_share": 0.20,  # ticks that applied no command answering the previous sample
     "stale_sample_share": 0.20,  # speed samples the controller took as stale, of those it received
 }
-RUNNING, SAFE, FAULT = 2, 3, 4  # canbus.frames.NodeState values in the drive_state column
 
 
 @dataclass
@@ -79,9 +81,9 @@ def fault_reasons(
     plant = reports.get("plant", {}).get("counters", {})
     ctrl = reports.get("ctrl", {}).get("counters", {})
     state = np.asarray(sig.get("drive_state", []), dtype=np.int64)
-    ran = np.nonzero(state == RUNNING)[0]
+    ran = np.nonzero(state == NodeState.RUNNING)[0]
     if len(ran):
-        off = np.isin(state[ran[0]:], (SAFE, FAULT))
+        off = np.isin(state[ran[0]:], (NodeState.SAFE, NodeState.FAULT))
         trips = int(np.count_nonzero(np.diff(off.astype(np.int8)) == 1) + (1 if off[:1].any() else 0))
         if off.any():
             share = _share(off)
@@ -129,8 +131,6 @@ def _rejected_frames(plant: dict[str, Any], ctrl: dict[str, Any]) -> int:
     the controller, malformed frames, unsigned RunControl and the out-of-window sequences that no
     re-synchronisation accounts for (canbus/e2e.py: each resync takes ``confirm - 1`` of them).
     Commands that arrive too late to use are the pair's own, not foreign."""
-    from canbus.e2e import SEQ_CONFIRM
-
     n = sum(int(plant.get(c, 0)) for c in FOREIGN_PLANT_COUNTERS)
     n += int(ctrl.get("rx_bad", 0)) + int(ctrl.get("rx_run_control_rejected", 0))
     for checks in (ctrl.get("sequence_checks") or {}).values():

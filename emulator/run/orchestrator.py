@@ -28,13 +28,7 @@ from typing import Any
 from canbus.auth import new_run_key
 from canbus.claim import ChannelBusyError, ChannelClaim, PrivateFolderError
 from canbus.frames import NodeState, RunCommand
-from emulator.analysis.verdict import (  # noqa: F401
-    EXIT_BAD_INPUT,
-    EXIT_COMPLETED,
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_OUTPUT,
-)
+from emulator.analysis.verdict import EXIT_COMPLETED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OUTPUT
 from emulator.run import adapt
 from emulator.run.host import Host
 from emulator.run.leftovers import clean_leftovers
@@ -47,7 +41,6 @@ from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
 from emulator.runtime.runner import NodeSpec
 from emulator.runtime.shm import FrameLog, StartTime
 
-EXIT_OK, EXIT_PROCESS_DIED = EXIT_COMPLETED, EXIT_FAILED
 STOP_GRACE_S = 1.0  # after the Stop: this long to leave, then killed
 STOP_REPEAT_S = 0.1  # the Stop is sent again this often until every node has left
 START_DELAY_MS = 50  # T0 is this long after the Start: the nodes rehearse meanwhile
@@ -235,7 +228,7 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
     shared = _Shared.create(tag, sc, _controller_columns(sc, opts))
     rt_cpu = pick_rt_cpu(sc.realtime.cpu)
     procs: dict[str, subprocess.Popen] = {}
-    status, message = EXIT_OK, "completed"
+    status, message = EXIT_COMPLETED, "completed"
     reports: dict[str, Any] = {}
     host: Host | None = None
     t_start = time.time()
@@ -274,7 +267,7 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
             if "viz" in procs:
                 _wait_viz(procs["viz"], intr)
                 reports["viz"] = _viz_report(procs["viz"], run_dir)
-            if intr.hit and status == EXIT_OK:
+            if intr.hit and status == EXIT_COMPLETED:
                 status, message = EXIT_INTERRUPTED, "stopped by Ctrl-C, SIGTERM or SIGHUP"
             for spec in run_dir.glob(".*.spec.json"):
                 spec.unlink()
@@ -416,7 +409,7 @@ def _run_lockstep(sc: Scenario, shared: _Shared, intr: _Interrupt, opts: RunOpti
     }
     if res.ticks < sc.n_ticks:
         return EXIT_INTERRUPTED, f"interrupted at tick {res.ticks}", reports
-    return EXIT_OK, "completed", reports
+    return EXIT_COMPLETED, "completed", reports
 
 
 def _viz_ready(procs: dict[str, subprocess.Popen], viz_log: Path | None, t_viz: float) -> bool:
@@ -442,12 +435,12 @@ def _await_ready(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, i
         for name in ("plant", "controller"):
             rc = procs[name].poll()
             if rc is not None:
-                return EXIT_PROCESS_DIED, f"{name} process exited during start-up (status {rc}); see its log"
+                return EXIT_FAILED, f"{name} process exited during start-up (status {rc}); see its log"
         if intr.hit:
             return EXIT_INTERRUPTED, "interrupted before the start"
         if time.monotonic() > t_wait:
             late = [n for n in ("plant", "controller") if not host.ready(n)]
-            return EXIT_PROCESS_DIED, (f"the pair was not ready within {sc.realtime.ready_timeout_s:g} s "
+            return EXIT_FAILED, (f"the pair was not ready within {sc.realtime.ready_timeout_s:g} s "
                                        f"(not ready: {', '.join(late) or 'viz'}; on a slow machine raise "
                                        "realtime.ready_timeout_s)")  # fmt: skip
         time.sleep(SUPERVISE_PERIOD_S)
@@ -471,7 +464,7 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
         from tqdm import tqdm
 
         bar = tqdm(total=sc.n_ticks, desc="run", unit="tick", unit_scale=True, mininterval=0.5, leave=False)
-    status, message = EXIT_OK, "completed"
+    status, message = EXIT_COMPLETED, "completed"
     ctrl_dead_reported = False
     last = 0
     reenable_ms = sc.drive.host_reenable_ms
@@ -497,13 +490,13 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
         rc_c = procs["controller"].poll()
         if rc_p is not None:
             if rc_p not in (0, 130) and not intr.hit:
-                status, message = EXIT_PROCESS_DIED, f"plant process died (status {rc_p}) at tick {k}"
+                status, message = EXIT_FAILED, f"plant process died (status {rc_p}) at tick {k}"
             break
         if plant_state == NodeState.STOPPED:
             break
         if rc_c is not None and not ctrl_dead_reported and not intr.hit:
             ctrl_dead_reported = True
-            status = EXIT_PROCESS_DIED
+            status = EXIT_FAILED
             message = (f"controller process died (status {rc_c}) at t = {k * sc.control_period:.4f} s "
                        f"(tick {k}); the plant kept running on its watchdog")  # fmt: skip
         if intr.hit:
@@ -519,27 +512,31 @@ VIZ_INTERRUPT_GRACE_S = 5.0  # after Ctrl-C: this long to finish on its own, the
 VIZ_SIGINT_GRACE_S = 10.0  # ... and this long to drain what is left, then it is killed
 
 
-def _viz_report(p: subprocess.Popen, run_dir: Path) -> dict[str, Any]:
-    """Whether the viz finished its recording (it says ``viz: done`` as its last act)."""
+def _said_done(log: Path) -> bool:
+    """The viz writes ``viz: done`` to its log as its last act, once its recording is closed."""
     try:
-        done = "viz: done" in (run_dir / "viz.log").read_text(errors="replace")
+        return "viz: done" in log.read_text(errors="replace")
     except OSError:
-        done = False
+        return False
+
+
+def _viz_report(p: subprocess.Popen, run_dir: Path) -> dict[str, Any]:
+    """Whether the viz finished its recording."""
+    done = _said_done(run_dir / "viz.log")
     return {"exit_code": p.returncode, "finished": bool(done and p.returncode == 0), "said_done": done}
 
 
 def _rebuild_recording(sc: Scenario, run_dir: Path, shared: _Shared, viz: dict[str, Any]) -> None:
     """The viz died before it finished: write recording.rrd again from the rings, which hold
     every tick of the run (after the real-time part: nothing is left to disturb)."""
-    spool = None
     run_dir.joinpath("recording.rrd").unlink(missing_ok=True)
-    p = _spawn_viz(sc, RunOptions(viz="save"), run_dir, shared, [], spool, log_name="viz-rebuild.log")
+    p = _spawn_viz(sc, RunOptions(viz="save"), run_dir, shared, [], None, log_name="viz-rebuild.log")
     try:
         p.wait(timeout=VIZ_DRAIN_S)
     except subprocess.TimeoutExpired:
         p.kill()
         p.wait()
-    viz["rebuilt"] = p.returncode == 0 and "viz: done" in (run_dir / "viz-rebuild.log").read_text(errors="replace")
+    viz["rebuilt"] = p.returncode == 0 and _said_done(run_dir / "viz-rebuild.log")
 
 
 def _wait_viz(p: subprocess.Popen, intr: _Interrupt) -> None:

@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from emulator.physics.params import RK4_SUBSTEP_S
 from firmware_model.laws import CONTROLLER_NAMES
-from firmware_model.params import CHI_RANGE, ESO_BANDWIDTH_RANGE, I_MAX_RANGE_A
+from firmware_model.params import CHI_RANGE, ESO_BANDWIDTH_RANGE, I_MAX_RANGE_A, chi_of
 from firmware_model.yaml_io import YamlFileError, read_yaml_file
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -249,11 +249,11 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _chi_in_range(self) -> Scenario:
         m = self.motor
-        chi = 3.0 * m.p * m.psi_f / (2.0 * m.J)
+        x = chi_of(m.p, m.psi_f, m.J)
         lo, hi = CHI_RANGE
-        if not lo <= chi <= hi:
-            j_lo, j_hi = 3.0 * m.p * m.psi_f / (2.0 * hi), 3.0 * m.p * m.psi_f / (2.0 * lo)
-            raise ValueError(f"motor.J: χ = 3·p·ψf/(2·J) = {chi:.4g} rad/s²/A is outside the firmware's "
+        if not lo <= x <= hi:
+            j_lo, j_hi = chi_of(m.p, m.psi_f, hi), chi_of(m.p, m.psi_f, lo)  # J = 3pψf/(2χ): the same expression
+            raise ValueError(f"motor.J: χ = 3·p·ψf/(2·J) = {x:.4g} rad/s²/A is outside the firmware's "
                              f"[{lo:g}, {hi:g}]; with p = {m.p}, psi_f = {m.psi_f:g} Wb, J must be in "
                              f"[{j_lo:.3g}, {j_hi:.3g}] kg·m²")  # fmt: skip
         return self

@@ -166,21 +166,19 @@ def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) ->
         else:
             iso.threads.append((pid, comm, cpus))
     try:
-        old = WQ_CPUMASK.read_text().strip()
-        new = cpu_mask_hex([c for c in _mask_cpus(old) if c != cpu])
-        if new != old.lstrip("0") and new != "0":
-            WQ_CPUMASK.write_text(new)
-            iso.workqueue_mask = old
+        if wq_old is not None:  # None: no such knob (old kernel)
+            new = cpu_mask_hex([c for c in _mask_cpus(wq_old) if c != cpu])
+            if new != wq_old.lstrip("0") and new != "0":
+                WQ_CPUMASK.write_text(new)
+                iso.workqueue_mask = wq_old
     except PermissionError:
         iso.not_permitted += 1
     except OSError:
-        pass  # no such knob (old kernel) or a mask the kernel refuses
-    for n, name, d in _irqs() if move_irqs else []:
-        f = d / "smp_affinity_list"
-        try:
-            old = f.read_text().strip()
-        except OSError:
+        pass  # a mask the kernel refuses
+    for n, name, d, old in irqs:
+        if old is None:  # gone meanwhile, or unreadable
             continue
+        f = d / "smp_affinity_list"
         cpus = parse_cpu_list(old)
         eff = _effective(d)
         if cpu not in cpus and cpu not in eff:
