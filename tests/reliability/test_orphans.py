@@ -114,3 +114,20 @@ def test_the_doctor_removes_the_sockets_of_killed_nodes_and_spares_live_ones():
         assert out.returncode == 0 and f"removed the unixcan channel {ch} (1 stale sockets)" in out.stdout, out.stdout
         assert not channel_folder(ch).exists()
         assert Path(live.path).exists()  # a live node's socket stays
+
+
+def test_the_doctor_removes_shared_memory_of_dead_runs_only():
+    """Segments named for a dead host pid go; those of a live process (this one) stay."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = Path(f"/dev/shm/pmsmhil-{dead.pid}-abc123-plant")
+    live = Path(f"/dev/shm/pmsmhil-{os.getpid()}-abc123-plant")
+    for seg in (stale, live):
+        seg.write_bytes(b"\0" * 4096)
+    try:
+        out = _doctor()
+        assert out.returncode == 0 and f"removed {stale}" in out.stdout, out.stdout
+        assert not stale.exists() and live.exists()
+    finally:
+        stale.unlink(missing_ok=True)
+        live.unlink(missing_ok=True)
