@@ -30,7 +30,6 @@ import os
 import resource
 import signal
 import sys
-import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -117,15 +116,20 @@ class _RingFeed:
 
 
 class _Stop:
-    """Set by SIGINT/SIGTERM; the main loop checks it once per batch."""
+    """Set by SIGINT/SIGTERM/SIGHUP; the main loop checks it once per batch.
+
+    The handler only stores two values: it runs between any two bytecodes of the main thread, so
+    taking a lock there (``threading.Event.set``) deadlocks when a second signal arrives while the
+    first one's handler, or the loop's own wait, holds that lock (a host killed outright sends
+    its viz SIGTERM, and a hang-up may follow)."""
 
     def __init__(self) -> None:
-        self.event = threading.Event()
+        self.hit = False
         self.signal: str | None = None
 
     def __call__(self, signum: int, _frame: object) -> None:
         self.signal = signal.Signals(signum).name
-        self.event.set()
+        self.hit = True
 
 
 _STOP = _Stop()
@@ -141,7 +145,7 @@ def _attach_all(names: list[str], timeout: float, stop: _Stop) -> list[Telemetry
                 rings.append(TelemetryRing.attach(name))
                 break
             except RingError as exc:
-                if time.monotonic() >= deadline or stop.event.is_set():
+                if time.monotonic() >= deadline or stop.hit:
                     for r in rings:
                         r.close()
                     raise RingError(f"{exc} (waited {timeout:g} s)") from None
@@ -364,7 +368,7 @@ def run(args: argparse.Namespace) -> int:
         period = args.batch_ms / 1e3
         next_t = time.monotonic()
         while True:
-            stopping = stop.event.is_set()
+            stopping = stop.hit
             closed = session.all_closed()  # read before draining: a closed writer has written its last row
             session.pump()
             if stopping or (closed and session.drained()):
@@ -373,7 +377,7 @@ def run(args: argparse.Namespace) -> int:
             next_t += period
             delay = next_t - time.monotonic()
             if delay > 0:
-                stop.event.wait(delay)
+                time.sleep(delay)  # a signal's flag is read at the next batch, at most one period later
             else:
                 next_t = time.monotonic()
         if args.mode == "live":

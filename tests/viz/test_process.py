@@ -188,6 +188,39 @@ def test_signal_mid_stream_keeps_every_row_written_before_it(new_ring_name, tmp_
     RrdReader(rrd).store()
 
 
+def test_a_burst_of_stop_signals_still_ends_in_a_finished_recording(new_ring_name, tmp_path: Path) -> None:
+    """A host killed outright sends its viz SIGTERM (PR_SET_PDEATHSIG) and more may follow (a
+    hang-up, a second Ctrl-C). A handler that takes a lock can deadlock on a signal that lands
+    inside the one before (seen in an orphaned viz: two nested handlers in Event.set); this burst
+    stresses that window. The viz must end, having said done, with its recording finalised; a
+    signal of the burst that lands after it said done, while the interpreter exits (the default
+    handlers are back by then), may end the process by that signal."""
+    plant = new_ring_name("plant")
+    rp = TelemetryRing.create(plant, synth.PLANT_COLUMNS, 40000)
+    run = tmp_path / "run"
+    writer = None
+    try:
+        viz = Viz("--run-dir", str(run), "--ring", plant, "--mode", "save")
+        viz.wait_ready()
+        writer = _writer(plant, "plant", 30000, 10000, close=False)
+        deadline = time.monotonic() + 20
+        while rp.count < 3000 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for i in range(3000):  # spaced, so that some arrive inside the handling of the one before
+            viz.proc.send_signal((signal.SIGTERM, signal.SIGHUP, signal.SIGINT)[i % 3])
+            time.sleep(0.0001 * (i % 7))
+        rc, done, err = viz.finish()  # raises after 60 s if it hangs
+        assert rc == 0 or -rc in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT), err
+        assert done["stopped_by"] in ("SIGTERM", "SIGHUP", "SIGINT"), err
+    finally:
+        if writer is not None:
+            writer.kill()
+            writer.wait()
+        rp.unlink()
+        rp.close()
+    RrdReader(run / "recording.rrd").store()  # finalised: footer written
+
+
 def test_missing_ring_fails_with_one_line_and_still_leaves_a_valid_recording(tmp_path: Path) -> None:
     run = tmp_path / "run"
     r = run_py("-m", "viz.process", "--run-dir", str(run), "--ring", "vizt-nonexistent-plant",
