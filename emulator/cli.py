@@ -84,6 +84,41 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-recording", action="store_true", help="skip comparison.rrd")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    t = sub.add_parser("tune", help="tune one law's gains for a stated cost (Optuna; runs on Dask)")
+    t.add_argument("controller", choices=CONTROLLERS)
+    t.add_argument("--scenarios", default="paper_nodist,paper_dist", metavar="NAMES",
+                   help="comma-separated scenarios the cost sums over (default paper_nodist,paper_dist)")  # fmt: skip
+    t.add_argument("--cost", default="paper", metavar="NAME|FILE",
+                   help="paper (default: ISE and IAE over their bounds, overshoot > 2 %%, chattering, time at ±Imax), "
+                        "smooth, or a YAML file of weights")  # fmt: skip
+    t.add_argument("--trials", type=int, default=40, help="trials in the study, the start's included (default 40)")
+    t.add_argument("--seed", type=int, default=1, help="the study's seed (default 1)")
+    t.add_argument("--sampler", choices=("cmaes", "tpe", "random"), default="cmaes", help="Optuna sampler (default cmaes)")
+    t.add_argument("--start", default="tuned", metavar="SET|FILE", help="gains the search starts from (default tuned)")
+    t.add_argument("--params", default="", metavar="NAMES",
+                   help="comma-separated parameters to search (default every searchable one; the rest keep the start's)")  # fmt: skip
+    t.add_argument("--batch", type=int, default=8, help="trials asked and told together (default 8; the results depend on it)")
+    t.add_argument("--duration", type=float, metavar="S", help="override every scenario's length [s]")
+    _engine_flags(t)
+    t.add_argument("--storage", metavar="URL",
+                   help="Optuna storage: sqlite:///FILE, another SQLAlchemy URL, or journal:FILE (default OUT/study.db)")  # fmt: skip
+    t.add_argument("--out", type=Path, default=None, help="output folder (default runs/tune-<controller>-<time>)")
+    t.add_argument("--merge-into", type=Path, metavar="FILE", help="also put the tuned gains into this gains file")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    sw = sub.add_parser("sweep", help="robustness: the plant varied over a grid or Monte-Carlo, the firmware nominal")
+    sw.add_argument("scenario", help="scenario file or shipped name")
+    sw.add_argument("--controllers", default="all", metavar="NAMES", help=f"comma-separated, or all: {', '.join(CONTROLLERS)}")
+    sw.add_argument("--gains", default="tuned", metavar="SETS", help="comma-separated gain sets or gains files (default tuned)")
+    sw.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI:N",
+                    help="a plant key over N grid points (repeat for a grid over several); with --monte-carlo KEY=LO:HI")  # fmt: skip
+    sw.add_argument("--monte-carlo", type=int, default=0, metavar="N", help="N seeded uniform draws instead of a grid")
+    sw.add_argument("--seed", type=int, default=1, help="the Monte-Carlo seed (default 1)")
+    sw.add_argument("--duration", type=float, metavar="S", help="override the scenario's length [s]")
+    _engine_flags(sw)
+    sw.add_argument("--out", type=Path, default=None, help="output folder (default runs/sweep-<scenario>-<time>)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+
     sub.add_parser("doctor", help="find and undo what a killed run left: CPU isolation, shared memory")
 
     ck = sub.add_parser("check", help="validate a scenario and print it fully resolved")
@@ -93,6 +128,25 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any scenario key")
     ck.add_argument("--duration", type=float, metavar="S", help=argparse.SUPPRESS)
     return ap
+
+
+def _engine_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=0, help="worker processes of the local Dask cluster (default: the CPUs)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster at this address (tcp://host:port) instead")
+
+
+def _items(text: str, flag: str) -> list[str]:
+    out = [x.strip() for x in text.split(",") if x.strip()]
+    if not out:
+        raise ScenarioError(f"{flag} {text!r}: name at least one")
+    return out
+
+
+def _engine_args(args: argparse.Namespace) -> None:
+    if args.workers < 0:
+        raise ScenarioError(f"--workers {args.workers}: must be 0 (the CPUs) or more")
+    if args.scheduler and args.workers:
+        raise ScenarioError("--workers sets the local cluster's size; with --scheduler the cluster's own workers run the jobs")
 
 
 def _gains_flag(p: argparse.ArgumentParser) -> None:
@@ -244,6 +298,106 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    import time
+
+    from emulator.run.scenario import resolve_scenario_path
+    from emulator.study.cost import CostError, load_cost
+    from emulator.study.engine import EngineError
+    from emulator.study.tune import TuneError, tune
+    from emulator.study.tune_data import TuneOptions
+
+    _engine_args(args)
+    if not 1 <= args.trials <= 100000:
+        raise ScenarioError(f"--trials {args.trials}: must be in [1, 100000]")
+    if not 1 <= args.batch <= 1000:
+        raise ScenarioError(f"--batch {args.batch}: must be in [1, 1000]")
+    if not 0 <= args.seed < 2**31:
+        raise ScenarioError(f"--seed {args.seed}: must be in [0, 2^31)")
+    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
+        raise ScenarioError(f"--duration {args.duration}: must be in (0, 3600] s")
+    scenarios = tuple(str(resolve_scenario_path(s).resolve()) for s in _items(args.scenarios, "--scenarios"))
+    start = _gains_spec(args.start)
+    for s in scenarios:  # every scenario must load with the start gains before anything runs
+        load_scenario(s, {"controller.name": args.controller, "controller.gains": start,
+                          **({"duration": args.duration} if args.duration else {})})  # fmt: skip
+    try:
+        cost = load_cost(args.cost)
+    except CostError as exc:
+        raise ScenarioError(str(exc)) from None
+    params = tuple(_items(args.params, "--params")) if args.params else ()
+    shown = ["pmsm-hil tune", args.controller, f"--trials {args.trials}", f"--seed {args.seed}",
+             f"--sampler {args.sampler}", f"--start {args.start}", f"--cost {args.cost}",
+             f"--scenarios {args.scenarios}", f"--batch {args.batch}"]  # fmt: skip
+    shown += [f"--params {args.params}"] if params else []
+    shown += [f"--duration {args.duration:g}"] if args.duration else []
+    out = args.out or Path("runs") / time.strftime(f"tune-{args.controller}-%Y%m%d-%H%M%S")
+    opts = TuneOptions(controller=args.controller, scenarios=scenarios, cost=cost, out=out, trials=args.trials,
+                       seed=args.seed, sampler=args.sampler, start=start, params=params, batch=args.batch,
+                       workers=args.workers, scheduler=args.scheduler, storage=args.storage, duration=args.duration,
+                       progress=not args.quiet, command=" ".join(shown))  # fmt: skip
+    try:
+        res = tune(opts)
+        if args.merge_into:
+            from emulator.study.tune_report import merge_gains
+
+            merge_gains(res, opts, args.merge_into)
+    except (TuneError, EngineError) as exc:
+        raise ScenarioError(str(exc)) from None
+    except KeyboardInterrupt:
+        print(f"pmsm-hil: interrupted; the study is kept in {opts.storage or out / 'study.db'}: "
+              "the same command resumes it", file=sys.stderr)  # fmt: skip
+        return 130
+    print(f"best cost {res.best.cost:.4g} (trial {res.best_trial} of {res.trials}, {res.pruned} pruned) "
+          f"beside the start's {res.start.cost:.4g} and the paper's {res.paper.cost:.4g}")  # fmt: skip
+    print(f"gains: {out / 'gains.yaml'} (and report.md, study.json, the figures; on {res.where})")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from emulator.run.scenario import resolve_scenario_path
+    from emulator.study.engine import EngineError
+    from emulator.study.sweep import sweep
+    from emulator.study.sweep_plan import SweepError, SweepOptions, parse_vary
+
+    _engine_args(args)
+    if not 0 <= args.monte_carlo <= 100000:
+        raise ScenarioError(f"--monte-carlo {args.monte_carlo}: must be in [0, 100000]")
+    if not 0 <= args.seed < 2**63:
+        raise ScenarioError(f"--seed {args.seed}: must be ≥ 0")
+    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
+        raise ScenarioError(f"--duration {args.duration}: must be in (0, 3600] s")
+    if not args.vary:
+        raise ScenarioError("--vary: name at least one plant key, e.g. --vary motor.J=0.5e-4:8e-4:5")
+    ctrls = _items(args.controllers, "--controllers")
+    if ctrls == ["all"]:
+        ctrls = list(CONTROLLERS)
+    bad = [c for c in ctrls if c not in CONTROLLERS]
+    if bad:
+        raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+    scenario = str(resolve_scenario_path(args.scenario).resolve())
+    try:
+        varies = tuple(parse_vary(v, bool(args.monte_carlo)) for v in args.vary)
+        keys = [v.key for v in varies]
+        if len(set(keys)) != len(keys):
+            raise SweepError(f"--vary: {next(k for k in keys if keys.count(k) > 1)!r} is varied twice")
+        out = args.out or Path("runs") / time.strftime(f"sweep-{Path(scenario).stem}-%Y%m%d-%H%M%S")
+        opts = SweepOptions(scenario=scenario, controllers=tuple(ctrls),
+                            gains=tuple(_gains_spec(g) for g in _items(args.gains, "--gains")), varies=varies,
+                            out=out, monte_carlo=args.monte_carlo, seed=args.seed, workers=args.workers,
+                            scheduler=args.scheduler, duration=args.duration, progress=not args.quiet,
+                            command="pmsm-hil sweep " + " ".join(sys.argv[2:]))  # fmt: skip
+        folder, rows, where = sweep(opts)
+    except (SweepError, EngineError) as exc:
+        raise ScenarioError(str(exc)) from None
+    held = sum(1 for r in rows if r["held"])
+    print(f"{len(rows)} runs on {where}; {held} hold ±2 % and ±Imax")
+    print(f"report: {folder / 'report.md'} (and results.parquet, the figures)")
+    return 0
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from emulator.run.describe import annotated_scenario
 
@@ -266,7 +420,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     handlers = {"run": cmd_run, "replay": cmd_replay, "view": cmd_view, "complexity": cmd_complexity,
-                "check": cmd_check, "bench": cmd_bench, "doctor": cmd_doctor}  # fmt: skip
+                "check": cmd_check, "bench": cmd_bench, "doctor": cmd_doctor, "tune": cmd_tune, "sweep": cmd_sweep}  # fmt: skip
     try:
         return handlers[args.cmd](args)
     except ScenarioError as exc:

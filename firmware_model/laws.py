@@ -255,3 +255,37 @@ def validate_params(name: str, values: dict) -> dict[str, float | str | bool]:
     if name == "adaptive" and out["omega_r"] > out["H"]:
         raise ValueError(f"adaptive gains need omega_r <= H, got {out['omega_r']:g} > {out['H']:g}")
     return out
+
+
+# The paper's stated design conditions ("Parameter Selection and Tuning Guidelines"), as rules on a
+# complete, validated parameter mapping. With the ESO's feed-forward cancelling d on the nominal
+# plant, each law's reaching law is what is left of ṡ, so s·ṡ < 0 holds exactly when the reaching
+# gains below are positive; the super-twisting and the exponent windows are printed as they are.
+def reaching_problems(name: str, g: dict) -> list[str]:
+    """Why the gains of law ``name`` break a condition the paper states for its design (empty when
+    none): s·ṡ < 0 on the nominal plant, 0.5 < α < 1 (TSMC), α, β in [0.6, 0.9] (FOSMC),
+    Ω_r ≤ H (ASMC), k1² > 4·k2 (STSMC, numbers in the units of the table)."""
+    out: list[str] = []
+    if name in ("conventional", "integral") and not (g["eps"] > 0.0 or g["k"] > 0.0):
+        out.append("s·ṡ < 0 needs eps > 0 or k > 0")
+    if name == "terminal":
+        if not g["k"] > 0.0:
+            out.append("s·ṡ < 0 needs k > 0")
+        if not 0.5 < g["alpha"] < 1.0:
+            out.append(f"the paper's 0.5 < alpha < 1 does not hold (alpha = {g['alpha']:g})")
+    if name == "fractional":
+        if not (g["ks"] > 0.0 or g["w"] > 0.0):
+            out.append("s·ṡ < 0 needs ks > 0 or w > 0")
+        for o in ("alpha", "beta"):
+            if not 0.6 <= g[o] <= 0.9:
+                out.append(f"the paper constrains {o} to 0.6–0.9 ({o} = {g[o]:g})")
+    if name == "adaptive" and not 0.0 < g["omega_r"] <= g["H"]:
+        out.append(f"s·ṡ < 0 needs 0 < omega_r <= H (omega_r = {g['omega_r']:g}, H = {g['H']:g})")
+    if name == "super_twisting":
+        if not g["k2"] > 0.0:
+            out.append("the super-twisting needs k2 > 0")
+        if not g["k1"] ** 2 > 4.0 * g["k2"]:
+            out.append(f"the finite-time condition k1² > 4·k2 does not hold ({g['k1']:g}² ≤ 4·{g['k2']:g})")
+    if name in ("terminal", "adaptive", "super_twisting") and not g["c"] > 0.0:
+        out.append("the surface s = ė + c·e (or c|e|^α) needs c > 0")
+    return out

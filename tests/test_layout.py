@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("emulator.analysis",),  # metrics, timing statistics, the floor, summaries
     ("emulator.run",),  # scenarios, the host, lockstep, replay, the run folder
     ("emulator.bench",),  # the paper's benchmark
+    ("emulator.study",),  # tune and sweep: many lockstep runs on Dask, Optuna studies
     ("emulator.cli", "emulator"),  # the command line (and the package's face)
 )
 

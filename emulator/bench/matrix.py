@@ -60,18 +60,32 @@ def _v(x: Any) -> float | None:
     return None if x is None or not math.isfinite(float(x)) else float(x)
 
 
-def effort_metrics(t: np.ndarray, iq: np.ndarray, i_max: float, load_times: list[float]) -> dict[str, float | None]:
-    """Control effort and chattering of iq* [A]: peak, RMS, total variation, the share of samples
-    at the ±Imax limit, and the steady-state ripple (peak-to-peak in the last 50 ms before each
-    load step and of the run; the largest)."""
-    iq = np.nan_to_num(np.asarray(iq, dtype=np.float64))
-    at_limit = np.abs(iq) >= i_max * (1.0 - 1e-9)
-    ripple = 0.0
+def steady_windows(t: np.ndarray, load_times: list[float]) -> list[np.ndarray]:
+    """The steady-state windows as masks of ``t``: the last 50 ms before each load step and of the run."""
+    out = []
     for end in [*load_times, float(t[-1]) + 1e-12]:
         sel = (t >= end - STEADY_WINDOW_S) & (t < end)
         if sel.sum() > 1:
-            ripple = max(ripple, float(iq[sel].max() - iq[sel].min()))
+            out.append(sel)
+    return out
+
+
+def effort_metrics(t: np.ndarray, iq: np.ndarray, i_max: float, load_times: list[float]) -> dict[str, float | None]:
+    """Control effort and chattering of iq* [A]: peak, RMS, total variation, the share of samples
+    and the time at the ±Imax limit, the steady-state ripple (peak-to-peak in the last 50 ms
+    before each load step and of the run; the largest) and the steady-state total variation per
+    second [A/s] (over the same windows)."""
+    iq = np.nan_to_num(np.asarray(iq, dtype=np.float64))
+    at_limit = np.abs(iq) >= i_max * (1.0 - 1e-9)
+    ripple = tv_steady = steady_s = 0.0
+    for sel in steady_windows(t, load_times):
+        ripple = max(ripple, float(iq[sel].max() - iq[sel].min()))
+        tv_steady += float(np.sum(np.abs(np.diff(iq[sel]))))
+        steady_s += float(t[sel][-1] - t[sel][0])
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     return {
+        "iq_tv_steady_A_per_s": tv_steady / steady_s if steady_s > 0.0 else None,
+        "iq_at_limit_s": float(at_limit.sum()) * dt,
         "iq_peak_A": float(np.max(np.abs(iq))) if len(iq) else None,
         "iq_rms_A": float(np.sqrt(np.mean(iq * iq))) if len(iq) else None,
         "iq_tv_A": float(np.sum(np.abs(np.diff(iq)))),
@@ -124,6 +138,22 @@ def flatten(m: dict[str, Any], eff: dict[str, Any], t: np.ndarray, e: np.ndarray
     return row
 
 
+def held_metrics(t: np.ndarray, e: np.ndarray, sig: dict[str, np.ndarray], i_max: float, band: float,
+                 load_times: list[float]) -> dict[str, Any]:
+    """Whether the run held its reference and its current: ``in_band`` = |e| within the ±2 % band
+    [rad/s] over every steady-state window (after each transient), ``i_q_peak_A`` = the largest
+    |i_q| of the motor [A], ``in_current`` = that peak within ±Imax (+1 %: the drive's PI may
+    overshoot its clamped command by a little), ``finite`` = no NaN or ±inf in ω."""
+    w = np.asarray(sig["w"], dtype=np.float64)
+    finite = bool(np.all(np.isfinite(w)))
+    wins = steady_windows(t, load_times)
+    in_band = finite and bool(wins) and all(bool(np.all(np.abs(e[sel]) <= band)) for sel in wins)
+    iq = np.asarray(sig.get("i_q", np.zeros_like(w)), dtype=np.float64)
+    peak = float(np.nanmax(np.abs(iq))) if len(iq) else 0.0
+    return {"finite": finite, "in_band": in_band, "i_q_peak_A": peak,
+            "in_current": finite and peak <= i_max * 1.01}  # fmt: skip
+
+
 def run_case(case: Case) -> CaseResult:
     """One lockstep run of ``case`` on the loopback bus, reduced to its metrics and figure signals."""
     from emulator.run.lockstep import lockstep_signals
@@ -145,6 +175,8 @@ def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | N
     e = wref - sig["w"]
     eff = effort_metrics(t, iq, sc.drive.i_max, [lt for lt, _ in loads])
     row = flatten(m, eff, t, e)
+    row.update(held_metrics(t, e, sig, sc.drive.i_max, band=_v(m["step"]["band_rad_s"]) or 0.0,
+                            load_times=[lt for lt, _ in loads]))  # fmt: skip
     row["saturations"] = int(np.nanmax(sig["ctrl_sat_count"])) if len(t) else 0
     row["samples"] = int(len(t))
     from firmware_model import PAPER_NAMES

@@ -38,8 +38,8 @@ def plant_params(sc: Scenario) -> PlantParams:
         motor=MotorParams(R=m.R, L=m.L, psi_f=m.psi_f, p=m.p, J=m.J, B=m.B),
         drive=DriveParams(Vdc=d.Vdc, i_max=d.i_max, current_bandwidth_hz=d.current_bandwidth_hz),
         load=LoadParams(
-            steps=tuple((st.t, st.torque) for st in load.steps),
-            ramps=tuple((r.t_start, r.t_end, r.torque_start, r.torque_end) for r in load.ramps),
+            steps=tuple((st.t, st.torque * load.scale) for st in load.steps),
+            ramps=tuple((r.t_start, r.t_end, r.torque_start * load.scale, r.torque_end * load.scale) for r in load.ramps),
             coulomb=load.coulomb,
         ),
         sensors=SensorParams(
@@ -63,13 +63,14 @@ def plant_node_config(sc: Scenario) -> PlantNodeConfig:
 
 
 def controller_node_config(sc: Scenario, *, with_stall: bool = True) -> ControllerNodeConfig:
-    """The controller node: its law, gains, model of the motor, reference, and an injected stall
+    """The controller node: its law, gains, model of the motor (``controller.motor``, else the
+    plant's), reference, and an injected stall
     (a wall-clock fault: ``with_stall=False`` in lockstep, where there is nothing to wait for)."""
     stall = sc.faults.controller_stall
     return ControllerNodeConfig(
         controller=sc.controller.name,
-        controller_cfg=sc.controller.model_dump(mode="json"),
-        motor=sc.motor.model_dump(),
+        controller_cfg=sc.controller.firmware_cfg(),
+        motor=sc.design_motor.model_dump(),
         Ts=sc.control_period,
         i_max=sc.drive.i_max,
         reference=tuple((st.t, st.w) for st in sc.reference.steps),
@@ -101,4 +102,4 @@ def injector_config(sc: Scenario, role: str) -> dict[str, Any] | None:
 
 def load_steps(sc: Scenario) -> list[tuple[float, float]]:
     """(t [s], new torque [N·m]) of each load step, for the metrics (dip and recovery)."""
-    return [(st.t, st.torque) for st in sc.load.steps]
+    return [(st.t, st.torque * sc.load.scale) for st in sc.load.steps]

@@ -93,6 +93,7 @@ class LoadConfig(_Strict):
     steps: Annotated[list[LoadStep], Field(max_length=100000)] = []
     ramps: Annotated[list[LoadRamp], Field(max_length=100000)] = []
     coulomb: Annotated[float, Field(ge=0, le=100)] = 0.0  # Coulomb friction magnitude [N·m]
+    scale: Annotated[float, Field(ge=0, le=100)] = 1.0  # every step's and ramp's torque × this (a sweep's load key)
 
     @field_validator("steps")
     @classmethod
@@ -157,6 +158,13 @@ class ControllerConfig(_Strict):
     # names and values; the resolved scenario holds the complete mapping (firmware_model/gain_sets.py).
     gains: str | dict[str, Any] = "tuned"
     eso: EsoConfig = EsoConfig()
+    # The motor the firmware is designed for (its χ, its ESO's model, a = B/J): None = the scenario's
+    # motor. A robustness sweep varies `motor` and keeps this at the nominal motor.
+    motor: MotorConfig | None = None
+
+    def firmware_cfg(self) -> dict[str, Any]:
+        """What the firmware's make_controller takes as controller_cfg (name, gains, eso)."""
+        return self.model_dump(mode="json", exclude={"motor"})
 
 
 class StallConfig(_Strict):
@@ -246,14 +254,20 @@ class Scenario(_Strict):
                              f"({MIN_TICKS * self.control_period:g} s)")  # fmt: skip
         return self
 
+    @property
+    def design_motor(self) -> MotorConfig:
+        """The motor the firmware is designed for: ``controller.motor``, else ``motor``."""
+        return self.controller.motor or self.motor
+
     @model_validator(mode="after")
     def _chi_in_range(self) -> Scenario:
-        m = self.motor
+        m = self.design_motor
+        key = "controller.motor" if self.controller.motor is not None else "motor"
         x = chi_of(m.p, m.psi_f, m.J)
         lo, hi = CHI_RANGE
         if not lo <= x <= hi:
             j_lo, j_hi = chi_of(m.p, m.psi_f, hi), chi_of(m.p, m.psi_f, lo)  # J = 3pψf/(2χ): the same expression
-            raise ValueError(f"motor.J: χ = 3·p·ψf/(2·J) = {x:.4g} rad/s²/A is outside the firmware's "
+            raise ValueError(f"{key}.J: χ = 3·p·ψf/(2·J) = {x:.4g} rad/s²/A is outside the firmware's "
                              f"[{lo:g}, {hi:g}]; with p = {m.p}, psi_f = {m.psi_f:g} Wb, J must be in "
                              f"[{j_lo:.3g}, {j_hi:.3g}] kg·m²")  # fmt: skip
         return self
@@ -293,8 +307,8 @@ def reachability_problems(sc: Scenario) -> list[str]:
             )
     t_max = sc.motor.kt * sc.drive.i_max
     w_ref_max = max((abs(s.w) for s in sc.reference.steps), default=0.0)
-    loads = [abs(s.torque) for s in sc.load.steps]
-    loads += [max(abs(r.torque_start), abs(r.torque_end)) for r in sc.load.ramps]
+    loads = [abs(s.torque) * sc.load.scale for s in sc.load.steps]
+    loads += [max(abs(r.torque_start), abs(r.torque_end)) * sc.load.scale for r in sc.load.ramps]
     worst = max(loads, default=0.0) + sc.load.coulomb + sc.motor.B * w_ref_max
     if worst > t_max:
         problems.append(
@@ -421,7 +435,7 @@ def _resolve_controller(sc: Scenario, file: str, base_dir: Path | None) -> None:
         base = str((Path(base_dir or ".") / Path(base).expanduser()).resolve())
     sc.controller.gains = {"base": base, **gains}
     try:
-        make_controller(sc.controller.name, sc.controller.model_dump(mode="json"), sc.motor.model_dump(),
+        make_controller(sc.controller.name, sc.controller.firmware_cfg(), sc.design_motor.model_dump(),
                         sc.control_period, sc.drive.i_max)  # fmt: skip
     except ValueError as exc:
         raise ScenarioError(f"{file}: controller: {exc}") from None

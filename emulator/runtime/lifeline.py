@@ -25,11 +25,17 @@ def die_with_parent() -> Callable[[], None]:
     parent = os.getpid()
 
     def preexec() -> None:
-        _prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent:  # the parent died between fork and prctl
-            os._exit(1)
+        stop_when_parent_dies(parent)
 
     return preexec
+
+
+def stop_when_parent_dies(parent: int) -> None:
+    """From now on this process gets SIGTERM when ``parent`` (its parent) dies; it exits at once
+    if ``parent`` is already gone (then it would never be signalled)."""
+    _prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:
+        os._exit(1)
 
 
 def process_alive(pid: int) -> bool:
