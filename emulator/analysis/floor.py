@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from emulator.analysis.timing_stats import summary
-from emulator.runtime.realtime import current_sched_info
+from emulator.analysis.timing_stats import histogram, summary
+from emulator.runtime.realtime import configure_process, current_sched_info
 
 N_LISTED = 20  # first losses listed, and largest losses listed
 _STARTED = "floor: started"
@@ -50,9 +50,12 @@ def _check_args(duration_s: float, period_us: float, cpu: int | None) -> None:
             raise FloorError(f"floor: cpu {cpu} is not available to this process (allowed: {allowed})")
 
 
-def _spin(duration_s: float, period_us: float) -> dict[str, Any]:
-    """The loop itself (GC off and affinity already set by the caller)."""
+def _spin(duration_s: float, period_us: float, sleep_spin_us: float | None = None) -> dict[str, Any]:
+    """The loop itself (GC off and affinity already set by the caller). ``sleep_spin_us``: sleep
+    until that long before each deadline, then spin (the plant's shape); None: spin throughout."""
     mono = time.monotonic_ns
+    sleep = time.sleep
+    spin_ns = None if sleep_spin_us is None else round(sleep_spin_us * 1000)
     P = round(period_us * 1000)
     n_max = int(duration_s * 1e9 / P) + 2
     lat = np.empty(n_max, dtype=np.int64)
@@ -66,6 +69,11 @@ def _spin(duration_s: float, period_us: float) -> dict[str, Any]:
     k = 1  # period index of `deadline`
     prev = t0
     while deadline <= t_end:
+        if spin_ns is not None:
+            d = deadline - spin_ns - mono()
+            if d > 0:
+                sleep(d * 1e-9)
+            prev = mono()  # a stall is a gap while spinning, not the sleep
         while True:  # spin to the deadline, noting the longest gap between two clock reads
             now = mono()
             g = now - prev
@@ -103,12 +111,15 @@ def _spin(duration_s: float, period_us: float) -> dict[str, Any]:
         "loss_events": n_loss_events,
         "longest_loss_periods": int(longest_loss),
         "longest_stall_us": max_gap / 1000.0,
-        "lateness_us": summary(lat_us),
+        "lateness_us": {**summary(lat_us), "histogram": histogram(lat_us, np.arange(i))},
         "ticks_late_over_us": {str(th): int(np.count_nonzero(lat_us >= th)) for th in (10, 100, 1000, 10000)},
         "first_losses": losses,  # [period index k, periods lost, lateness us]
         "largest_losses": [[k_, n_, us] for n_, k_, us in sorted(largest, reverse=True)],  # the same, largest first
         "elapsed_s": (mono() - t0) / 1e9,
     }
+
+
+SHAPES = ("spin", "sleep")  # the loop shapes: busy-spin throughout; sleep, then spin the last stretch
 
 
 def busy_loop_floor(
@@ -117,24 +128,34 @@ def busy_loop_floor(
     cpu: int | None = None,
     *,
     on_start: Callable[[], None] | None = None,
+    shape: str = "spin",
+    spin_us: float = 25.0,
+    fifo_priority: int | None = None,
 ) -> dict[str, Any]:
     """Measure the floor in this process for ``duration_s`` [s] at ``period_us`` [µs].
 
     ``cpu``: pin this process to that CPU for the measurement (its previous affinity is restored).
-    GC is disabled during the loop and restored. ``on_start`` is called just before the loop.
-    Returns a JSON-serialisable dict (see module doc).
+    ``shape``: ``spin`` (busy-wait throughout) or ``sleep`` (sleep until ``spin_us`` [µs] before each
+    deadline, then spin: the plant's own shape). ``fifo_priority``: run the loop SCHED_FIFO at that
+    priority (where allowed; the result's ``sched`` says what was granted; meant for a process of
+    its own, :func:`start_floor_subprocess`). GC is disabled during the loop and restored.
+    ``on_start`` is called just before the loop. Returns a JSON-serialisable dict (module doc).
     """
     _check_args(duration_s, period_us, cpu)
+    if shape not in SHAPES:
+        raise FloorError(f"floor: shape must be one of {', '.join(SHAPES)}, got {shape!r}")
     old_aff = os.sched_getaffinity(0)
     gc_was = gc.isenabled()
     try:
         if cpu is not None:
             os.sched_setaffinity(0, {cpu})
+        if fifo_priority is not None:
+            configure_process(cpu=cpu, fifo_priority=fifo_priority, freeze_gc=False, lock_memory=True)
         gc.disable()
         sched = current_sched_info()
         if on_start is not None:
             on_start()
-        res = _spin(duration_s, period_us)
+        res = _spin(duration_s, period_us, spin_us if shape == "sleep" else None)
     finally:
         if gc_was:
             gc.enable()
@@ -146,6 +167,8 @@ def busy_loop_floor(
         "duration_s": float(duration_s),
         "period_us": float(period_us),
         "cpu": cpu,
+        "shape": shape,
+        "spin_us": spin_us if shape == "sleep" else None,
         **res,
         "sched": sched,
     }
@@ -171,7 +194,8 @@ def _us(x: float | None) -> str:
 
 
 def start_floor_subprocess(
-    duration_s: float, cpu: int | None = None, period_us: float = 100, *, wait_started: bool = True
+    duration_s: float, cpu: int | None = None, period_us: float = 100, *, wait_started: bool = True,
+    shape: str = "spin", spin_us: float = 25.0, fifo_priority: int | None = None,
 ) -> subprocess.Popen:
     """Start the floor loop in its own OS process; see :func:`collect_floor` for the result.
 
@@ -192,6 +216,9 @@ def start_floor_subprocess(
     ]
     if cpu is not None:
         cmd += ["--cpu", str(cpu)]
+    cmd += ["--shape", shape, "--spin-us", repr(float(spin_us))]
+    if fifo_priority is not None:
+        cmd += ["--fifo", str(fifo_priority)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if wait_started:
         line = proc.stderr.readline() if proc.stderr else ""
@@ -221,11 +248,44 @@ def collect_floor(proc: subprocess.Popen, timeout_s: float | None = None) -> dic
 
 
 def run_floor_in_subprocess(
-    duration_s: float, cpu: int | None = None, period_us: float = 100
+    duration_s: float, cpu: int | None = None, period_us: float = 100, **shape: Any
 ) -> dict[str, Any]:
-    """Measure the floor in a fresh OS process and return its result (blocks ``duration_s`` + start-up)."""
-    proc = start_floor_subprocess(duration_s, cpu, period_us)
+    """Measure the floor in a fresh OS process and return its result (blocks ``duration_s`` +
+    start-up); ``shape``: :func:`busy_loop_floor`'s shape, spin_us and fifo_priority."""
+    proc = start_floor_subprocess(duration_s, cpu, period_us, **shape)
     return collect_floor(proc, timeout_s=duration_s + 60.0)
+
+
+def duty_loop(cpu: int | None, seconds: float, period_us: float, before_us: float, busy_us: float,
+              fifo_priority: int | None = 70) -> None:  # fmt: skip
+    """A controller-shaped duty on ``cpu``: on the period grid, wake ``before_us`` before each
+    boundary and stay busy until ``busy_us`` after it, sleeping between (SCHED_FIFO where allowed):
+    what the pair puts on the CPU beside the plant's."""
+    configure_process(cpu=cpu, fifo_priority=fifo_priority, freeze_gc=False, lock_memory=False)
+    ns = time.monotonic_ns
+    P = round(period_us * 1000)
+    before, after = round(before_us * 1000), round(busy_us * 1000)
+    t = ns() // P * P
+    stop = ns() + int(seconds * 1e9)
+    while t < stop:
+        t += P
+        d = t - before - ns()
+        if d > 0:
+            time.sleep(d * 1e-9)
+        end = t + after
+        while ns() < end:
+            pass
+
+
+def start_duty_subprocess(cpu: int | None, seconds: float, period_us: float = 100, before_us: float = 8,
+                          busy_us: float = 45) -> subprocess.Popen:  # fmt: skip
+    """:func:`duty_loop` in its own process (terminate it when done; it ends by itself after ``seconds``)."""
+    cmd = [sys.executable, "-m", "emulator.analysis.floor", "--duty", "--seconds", repr(float(seconds)),
+           "--period-us", repr(float(period_us)), "--duty-before-us", repr(float(before_us)),
+           "--duty-busy-us", repr(float(busy_us))]  # fmt: skip
+    if cpu is not None:
+        cmd += ["--cpu", str(cpu)]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -234,17 +294,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="measurement length [s] (default 10)")
     ap.add_argument("--cpu", type=int, default=None, help="pin to this CPU (default: unpinned)")
     ap.add_argument("--period-us", type=float, default=100.0, help="period [us] (default 100)")
+    ap.add_argument("--shape", choices=SHAPES, default="spin", help="spin throughout, or sleep then spin")
+    ap.add_argument("--spin-us", type=float, default=25.0, help="with --shape sleep: spin this long before each deadline")
+    ap.add_argument("--fifo", type=int, default=None, metavar="PRIO", help="run SCHED_FIFO at this priority")
     ap.add_argument("--json", action="store_true", help="print the full result as JSON")
     ap.add_argument(
         "--announce", action="store_true", help=f"print '{_STARTED}' to stderr just before the loop starts"
     )
+    ap.add_argument("--duty", action="store_true", help="run the controller-shaped duty instead of measuring")
+    ap.add_argument("--duty-before-us", type=float, default=8.0, help=argparse.SUPPRESS)
+    ap.add_argument("--duty-busy-us", type=float, default=45.0, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    if a.duty:
+        duty_loop(a.cpu, a.seconds, a.period_us, a.duty_before_us, a.duty_busy_us)
+        return 0
     try:
         res = busy_loop_floor(
             a.seconds,
             a.period_us,
             a.cpu,
             on_start=(lambda: print(_STARTED, file=sys.stderr, flush=True)) if a.announce else None,
+            shape=a.shape, spin_us=a.spin_us, fifo_priority=a.fifo,
         )
     except FloorError as exc:
         print(exc, file=sys.stderr)

@@ -1,0 +1,231 @@
+"""``pmsm-hil timing``: is this machine and this bus fit for a 100 µs loop?
+
+Four stages, each with a progress bar and a one-line verdict against a stated limit:
+
+1. **machine** — what the kernel and the machine say (emulator/analysis/machine_check.py);
+2. **floor** — a cyclictest-like pinned SCHED_FIFO loop on each CPU, in two shapes (``spin``:
+   busy-wait throughout; ``sleep``: sleep, then spin the last 25 µs, the plant's shape), with the
+   other CPUs idle and with a controller-shaped duty on them (emulator/analysis/floor.py);
+3. **bus** — a two-process ping-pong on the chosen python-can channel at the loop's rate and at
+   full rate (emulator/analysis/bus_timing.py);
+4. **pair** (``--pair SCENARIO``) — the real pair for the same time, its late-command and overrun
+   rates as ratios to the floors of stage 2.
+
+Output: timing-report.md, timing.json and PNG histograms in the cyclictest/OSADL style (log-scale
+counts against latency). Exit status 0 when every stage is within its limit, 1 when one is not.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+SCHEMA = "pmsm-hil/timing-check/1"
+FIFO_PRIORITY = 80  # the plant's own priority
+DUTY = (8.0, 45.0)  # the controller-shaped duty [µs before each boundary, µs busy after it]
+#: the stated limits of each stage
+FLOOR_LIMIT_PCT = 1.0  # a CPU whose bare loop misses more than this, beside the duty, cannot hold 100 µs
+BUS_LOST_LIMIT_PCT = 0.1  # pings never answered at the loop's rate
+BUS_LATE_LIMIT_PCT = 1.0  # answers later than one period at the loop's rate
+PAIR_RATIO_LIMIT = 2.5  # the pair's overruns / late commands against the floor of its CPU (spin beside the duty)
+
+
+class TimingCheckError(Exception):
+    """Bad input to ``pmsm-hil timing``; ``str()`` is one line."""
+
+
+@dataclass
+class TimingOptions:
+    seconds: float = 10.0  # each measurement [s]
+    period_us: float = 100.0
+    interface: str | None = None
+    channel: str | None = None
+    cpus: tuple[int, ...] = ()  # () = every CPU this process may use
+    pair: str | None = None  # a scenario to run as the pair
+    out: Path = Path("runs/timing")
+    progress: bool = True
+    command: str = "pmsm-hil timing"
+    stages: dict[str, Any] = field(default_factory=dict)
+
+
+def check_options(opts: TimingOptions) -> None:
+    """Refuse bad input before anything runs (TimingCheckError, one line)."""
+    if not 0.1 <= opts.seconds <= 3600:
+        raise TimingCheckError(f"--seconds {opts.seconds:g}: must be in [0.1, 3600]")
+    if not 10 <= opts.period_us <= 100_000:
+        raise TimingCheckError(f"--period-us {opts.period_us:g}: must be in [10, 100000]")
+    allowed = sorted(os.sched_getaffinity(0))
+    bad = [c for c in opts.cpus if c not in allowed]
+    if bad:
+        raise TimingCheckError(f"--cpus: CPU {bad[0]} is not available to this process (allowed: {allowed})")
+    if (opts.interface is None) != (opts.channel is None):
+        raise TimingCheckError("--interface and --channel go together (e.g. --interface socketcan --channel vcan0)")
+    if opts.interface is not None:
+        import can
+
+        try:
+            can.Bus(interface=opts.interface, channel=opts.channel).shutdown()
+        except Exception as exc:  # python-can raises many kinds for a bus it cannot open
+            raise TimingCheckError(f"--interface {opts.interface} --channel {opts.channel}: could not open the bus "
+                                   f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None  # fmt: skip
+
+
+def _bar(total: int, desc: str, progress: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", disable=not progress, leave=False)
+
+
+def stage_machine(opts: TimingOptions) -> dict[str, Any]:
+    from emulator.analysis.machine_check import as_json, check_machine, verdict
+
+    with _bar(1, "machine", opts.progress) as bar:
+        findings = check_machine(sample_s=min(1.0, opts.seconds))
+        bar.update()
+    fit, line = verdict(findings)
+    return {"ok": fit, "verdict": line, "findings": as_json(findings)}
+
+
+def _floor_cases(cpus: list[int]) -> list[tuple[int, str, str]]:
+    """(cpu, shape, load) of every floor measurement."""
+    loads = ["idle", "duty"] if len(cpus) > 1 else ["idle"]
+    return [(c, shape, load) for c in cpus for load in loads for shape in ("spin", "sleep")]
+
+
+def stage_floor(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
+    from emulator.analysis.floor import run_floor_in_subprocess, start_duty_subprocess
+
+    rows = []
+    with _bar(len(_floor_cases(cpus)), "floor", opts.progress) as bar:
+        for cpu, shape, load in _floor_cases(cpus):
+            duties = [start_duty_subprocess(o, opts.seconds + 10, opts.period_us, *DUTY) for o in cpus if o != cpu] \
+                if load == "duty" else []  # fmt: skip
+            try:
+                time.sleep(0.2 if duties else 0.0)
+                res = run_floor_in_subprocess(opts.seconds, cpu, opts.period_us, shape=shape, fifo_priority=FIFO_PRIORITY)
+            finally:
+                for d in duties:
+                    d.terminate()
+                    d.wait()
+            rows.append({"cpu": cpu, "shape": shape, "load": load, **res})
+            bar.update()
+    judged = [r for r in rows if r["shape"] == "spin" and r["load"] == ("duty" if len(cpus) > 1 else "idle")]
+    worst = max(judged, key=lambda r: r["miss_rate_pct"])
+    ok = worst["miss_rate_pct"] <= FLOOR_LIMIT_PCT
+    line = (f"{'fit' if ok else 'not fit'}: the bare spin loop misses at most {worst['miss_rate_pct']:.3g} % of its "
+            f"{opts.period_us:g} µs periods (CPU {worst['cpu']}, {worst['load']}; limit {FLOOR_LIMIT_PCT:g} %)")  # fmt: skip
+    return {"ok": ok, "verdict": line, "limit_pct": FLOOR_LIMIT_PCT, "duty_us": list(DUTY), "runs": rows}
+
+
+def _bus_choice(opts: TimingOptions) -> tuple[str, str]:
+    if opts.interface is not None:
+        return opts.interface, str(opts.channel)
+    from canbus.bus import vcan_up
+
+    return ("socketcan", "vcan0") if vcan_up("vcan0") else ("unixcan", f"pmsm-timing-{os.getpid()}")
+
+
+def stage_bus(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
+    from emulator.analysis.bus_timing import ping_pong
+
+    interface, channel = _bus_choice(opts)
+    pinger, ponger = (cpus[-1], cpus[0]) if len(cpus) > 1 else (None, None)
+    rows = []
+    with _bar(2, "bus", opts.progress) as bar:
+        for mode in ("paced", "flood"):
+            rows.append(ping_pong(interface, channel, opts.seconds, opts.period_us, mode, cpu=pinger, peer_cpu=ponger))
+            bar.update()
+    if interface == "unixcan":
+        from canbus.unixcan import channel_folder
+
+        try:
+            os.rmdir(channel_folder(channel))
+        except OSError:
+            pass
+    paced = rows[0]
+    sent = max(1, paced["sent"])
+    lost, late = 100.0 * paced["lost"] / sent, 100.0 * paced["late"] / sent
+    ok = lost <= BUS_LOST_LIMIT_PCT and late <= BUS_LATE_LIMIT_PCT
+    line = (f"{'fit' if ok else 'not fit'}: {interface}/{channel} at {1e6 / opts.period_us:g} Hz: round trip p50 "
+            f"{paced['rtt_us']['p50'] or 0:.1f} µs, p99 {paced['rtt_us']['p99'] or 0:.1f} µs; lost {lost:.3g} % "
+            f"(limit {BUS_LOST_LIMIT_PCT:g} %), later than a period {late:.3g} % (limit {BUS_LATE_LIMIT_PCT:g} %); "
+            f"full rate {rows[1]['frames_per_s']:.0f} frames/s")  # fmt: skip
+    return {"ok": ok, "verdict": line, "interface": interface, "channel": channel, "runs": rows,
+            "limits_pct": {"lost": BUS_LOST_LIMIT_PCT, "late": BUS_LATE_LIMIT_PCT}}  # fmt: skip
+
+
+def _floor_of(floor: dict[str, Any], cpu: int | None) -> float | None:
+    for r in floor.get("runs", []):
+        if r["cpu"] == cpu and r["shape"] == "spin" and r["load"] == "duty":
+            return r["miss_rate"]
+    return None
+
+
+def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
+    import json
+
+    from emulator.run.orchestrator import RunOptions, run
+    from emulator.run.scenario import ScenarioError, load_scenario
+
+    ov: dict[str, Any] = {"duration": opts.seconds, "control_period": opts.period_us * 1e-6}
+    if opts.interface is not None:
+        ov.update({"bus.interface": opts.interface, "bus.channel": opts.channel})
+    try:
+        sc = load_scenario(opts.pair, ov)
+    except ScenarioError as exc:
+        raise TimingCheckError(f"--pair {opts.pair}: {exc}") from None
+    with _bar(1, "pair", opts.progress) as bar:
+        res = run(sc, RunOptions(out=opts.out / "pair", progress=False, quiet=True, fail_on_faults="never"))
+        bar.update()
+    t = json.loads((res.run_dir / "timing.json").read_text())
+    ticks = t.get("ticks") or 1
+    plant_cpu = (t.get("plant", {}).get("sched") or {}).get("cpu_affinity", [None])[0]
+    ctrl_cpu = (t.get("controller", {}).get("sched") or {}).get("cpu_affinity", [None])[0]
+    overrun = (t.get("plant", {}).get("overruns_total") or 0) / ticks
+    late = t.get("late_command_rate") or 0.0
+    f_plant, f_ctrl = _floor_of(floor, plant_cpu), _floor_of(floor, ctrl_cpu)
+
+    def ratio(x: float, f: float | None) -> float | None:
+        if f is None:
+            return None
+        return x / f if f > 0 else (0.0 if x == 0 else float("inf"))
+
+    r_over, r_late = ratio(overrun, f_plant), ratio(late, f_ctrl)
+    ok = all(r is None or r <= PAIR_RATIO_LIMIT for r in (r_over, r_late))
+
+    def shown(r: float | None) -> str:
+        return "–" if r is None else f"{r:.2f}×"
+
+    line = (f"{'within' if ok else 'beyond'} {PAIR_RATIO_LIMIT:g}× the floors: overruns {100 * overrun:.3g} % "
+            f"({shown(r_over)} the spin floor of CPU {plant_cpu}), late commands {100 * late:.3g} % "
+            f"({shown(r_late)} the spin floor of CPU {ctrl_cpu}); run {res.run_dir.name}: {res.message}")  # fmt: skip
+    return {"ok": ok, "verdict": line, "run_dir": str(res.run_dir), "status": res.message, "ticks": ticks,
+            "plant_cpu": plant_cpu, "controller_cpu": ctrl_cpu, "overrun_rate": overrun, "late_command_rate": late,
+            "overrun_floor_ratio": r_over, "late_floor_ratio": r_late, "limit_ratio": PAIR_RATIO_LIMIT}  # fmt: skip
+
+
+def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
+    """Every stage; writes the report folder; returns (exit status, timing.json's data)."""
+    from emulator.timing.report import write_outputs
+
+    check_options(opts)
+    cpus = list(opts.cpus) or sorted(os.sched_getaffinity(0))
+    started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    stages: dict[str, Any] = {}
+    stages["machine"] = stage_machine(opts)
+    print(f"machine: {stages['machine']['verdict']}")
+    stages["floor"] = stage_floor(opts, cpus)
+    print(f"floor: {stages['floor']['verdict']}")
+    stages["bus"] = stage_bus(opts, cpus)
+    print(f"bus: {stages['bus']['verdict']}")
+    if opts.pair:
+        stages["pair"] = stage_pair(opts, stages["floor"])
+        print(f"pair: {stages['pair']['verdict']}")
+    data = {"schema": SCHEMA, "command": opts.command, "started": started, "seconds": opts.seconds,
+            "period_us": opts.period_us, "cpus": cpus, "stages": stages,
+            "ok": all(s["ok"] for s in stages.values())}  # fmt: skip
+    write_outputs(opts.out, data)
+    return (0 if data["ok"] else 1), data
