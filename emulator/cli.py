@@ -94,9 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--trials", type=int, default=40, help="trials in the study, the start's included (default 40)")
     t.add_argument("--seed", type=int, default=1, help="the study's seed (default 1)")
     t.add_argument("--sampler", choices=("cmaes", "tpe", "random"), default="cmaes", help="Optuna sampler (default cmaes)")
-    t.add_argument("--start", default="tuned", metavar="SET|FILE", help="gains the search starts from (default tuned)")
+    t.add_argument("--start", default="paper", metavar="SET|FILE",
+                   help="gains the search starts from: paper (default: the paper's table), tuned, or a gains file")  # fmt: skip
     t.add_argument("--params", default="", metavar="NAMES",
                    help="comma-separated parameters to search (default every searchable one; the rest keep the start's)")  # fmt: skip
+    t.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter on the start gains and keep it out of the search, e.g. --fix anti_windup=true")  # fmt: skip
     t.add_argument("--batch", type=int, default=8, help="trials asked and told together (default 8; the results depend on it)")
     t.add_argument("--duration", type=float, metavar="S", help="override every scenario's length [s]")
     _engine_flags(t)
@@ -119,6 +122,16 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", type=Path, default=None, help="output folder (default runs/sweep-<scenario>-<time>)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    tm = sub.add_parser("timing", help="is this machine and bus fit for a 100 µs loop? machine, floor, bus, pair")
+    tm.add_argument("--seconds", type=float, default=10.0, help="each measurement [s] (default 10)")
+    tm.add_argument("--period-us", type=float, default=100.0, help="the loop's period [µs] (default 100)")
+    tm.add_argument("--interface", help="python-can interface of the bus stage (default socketcan/vcan0 if up, else unixcan)")
+    tm.add_argument("--channel", help="its channel (e.g. vcan0)")
+    tm.add_argument("--cpus", default="", metavar="LIST", help="comma-separated CPUs to measure (default: all allowed)")
+    tm.add_argument("--pair", metavar="SCENARIO", help="also run this scenario as the real pair, beside the floors")
+    tm.add_argument("--out", type=Path, default=None, help="report folder (default runs/timing-<time>)")
+    tm.add_argument("--quiet", action="store_true", help="no progress bar")
+
     sub.add_parser("doctor", help="find and undo what a killed run left: CPU isolation, shared memory")
 
     ck = sub.add_parser("check", help="validate a scenario and print it fully resolved")
@@ -140,6 +153,22 @@ def _items(text: str, flag: str) -> list[str]:
     if not out:
         raise ScenarioError(f"{flag} {text!r}: name at least one")
     return out
+
+
+def _controllers(text: str) -> list[str]:
+    """--controllers: comma-separated names, or all."""
+    ctrls = _items(text, "--controllers")
+    if ctrls == ["all"]:
+        return list(CONTROLLERS)
+    bad = [c for c in ctrls if c not in CONTROLLERS]
+    if bad:
+        raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+    return ctrls
+
+
+def _check_duration(duration: float | None) -> None:
+    if duration is not None and not 0.0 < duration <= 3600.0:
+        raise ScenarioError(f"--duration {duration}: must be in (0, 3600] s")
 
 
 def _engine_args(args: argparse.Namespace) -> None:
@@ -264,24 +293,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from emulator.bench import BenchOptions, run_bench
     from emulator.run.scenario import resolve_scenario_path
 
-    def items(text: str, flag: str) -> list[str]:
-        out = [x.strip() for x in text.split(",") if x.strip()]
-        if not out:
-            raise ScenarioError(f"{flag} {text!r}: name at least one")
-        return out
-
-    gains = tuple(_gains_spec(g) for g in items(args.gains, "--gains"))
-    scenarios = tuple(str(resolve_scenario_path(s)) for s in items(args.scenarios, "--scenarios"))
-    ctrls = items(args.controllers, "--controllers")
-    if ctrls == ["all"]:
-        ctrls = list(CONTROLLERS)
-    bad = [c for c in ctrls if c not in CONTROLLERS]
-    if bad:
-        raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+    gains = tuple(_gains_spec(g) for g in _items(args.gains, "--gains"))
+    scenarios = tuple(str(resolve_scenario_path(s)) for s in _items(args.scenarios, "--scenarios"))
+    ctrls = _controllers(args.controllers)
     if args.workers < 0:
         raise ScenarioError(f"--workers {args.workers}: must be 0 (the CPUs) or more")
-    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
-        raise ScenarioError(f"--duration {args.duration}: must be in (0, 3600] s")
+    _check_duration(args.duration)
     # every case must load: refuse a bad scenario or gain set before running anything
     for s in scenarios:
         for g in gains:
@@ -314,8 +331,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--batch {args.batch}: must be in [1, 1000]")
     if not 0 <= args.seed < 2**31:
         raise ScenarioError(f"--seed {args.seed}: must be in [0, 2^31)")
-    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
-        raise ScenarioError(f"--duration {args.duration}: must be in (0, 3600] s")
+    _check_duration(args.duration)
     scenarios = tuple(str(resolve_scenario_path(s).resolve()) for s in _items(args.scenarios, "--scenarios"))
     start = _gains_spec(args.start)
     for s in scenarios:  # every scenario must load with the start gains before anything runs
@@ -326,14 +342,21 @@ def cmd_tune(args: argparse.Namespace) -> int:
     except CostError as exc:
         raise ScenarioError(str(exc)) from None
     params = tuple(_items(args.params, "--params")) if args.params else ()
+    fix = {}
+    for item in args.fix:
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise ScenarioError(f"--fix {item}: expected NAME=VALUE, e.g. --fix anti_windup=true")
+        fix[name.strip()] = _yaml_value(value)
     shown = ["pmsm-hil tune", args.controller, f"--trials {args.trials}", f"--seed {args.seed}",
              f"--sampler {args.sampler}", f"--start {args.start}", f"--cost {args.cost}",
              f"--scenarios {args.scenarios}", f"--batch {args.batch}"]  # fmt: skip
     shown += [f"--params {args.params}"] if params else []
+    shown += [f"--fix {item.strip()}" for item in args.fix]
     shown += [f"--duration {args.duration:g}"] if args.duration else []
     out = args.out or Path("runs") / time.strftime(f"tune-{args.controller}-%Y%m%d-%H%M%S")
     opts = TuneOptions(controller=args.controller, scenarios=scenarios, cost=cost, out=out, trials=args.trials,
-                       seed=args.seed, sampler=args.sampler, start=start, params=params, batch=args.batch,
+                       seed=args.seed, sampler=args.sampler, start=start, params=params, fix=fix, batch=args.batch,
                        workers=args.workers, scheduler=args.scheduler, storage=args.storage, duration=args.duration,
                        progress=not args.quiet, command=" ".join(shown))  # fmt: skip
     try:
@@ -367,16 +390,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--monte-carlo {args.monte_carlo}: must be in [0, 100000]")
     if not 0 <= args.seed < 2**63:
         raise ScenarioError(f"--seed {args.seed}: must be ≥ 0")
-    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
-        raise ScenarioError(f"--duration {args.duration}: must be in (0, 3600] s")
+    _check_duration(args.duration)
     if not args.vary:
         raise ScenarioError("--vary: name at least one plant key, e.g. --vary motor.J=0.5e-4:8e-4:5")
-    ctrls = _items(args.controllers, "--controllers")
-    if ctrls == ["all"]:
-        ctrls = list(CONTROLLERS)
-    bad = [c for c in ctrls if c not in CONTROLLERS]
-    if bad:
-        raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+    ctrls = _controllers(args.controllers)
     scenario = str(resolve_scenario_path(args.scenario).resolve())
     try:
         varies = tuple(parse_vary(v, bool(args.monte_carlo)) for v in args.vary)
@@ -396,6 +413,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"{len(rows)} runs on {where}; {held} hold ±2 % and ±Imax")
     print(f"report: {folder / 'report.md'} (and results.parquet, the figures)")
     return 0
+
+
+def cmd_timing(args: argparse.Namespace) -> int:
+    import time
+
+    from emulator.analysis.bus_timing import BusTimingError
+    from emulator.analysis.floor import FloorError
+    from emulator.timing import TimingCheckError, TimingOptions, check_options, run_timing
+
+    try:
+        cpus = tuple(int(c) for c in _items(args.cpus, "--cpus")) if args.cpus else ()
+    except ValueError:
+        raise ScenarioError(f"--cpus {args.cpus}: comma-separated CPU numbers, e.g. 0,1") from None
+    if args.pair:
+        load_scenario(args.pair)  # a bad scenario is refused before anything runs
+    out = args.out or Path("runs") / time.strftime("timing-%Y%m%d-%H%M%S")
+    opts = TimingOptions(seconds=args.seconds, period_us=args.period_us, interface=args.interface, channel=args.channel,
+                         cpus=cpus, pair=args.pair, out=out, progress=not args.quiet,
+                         command="pmsm-hil timing " + " ".join(sys.argv[2:]))  # fmt: skip
+    try:
+        check_options(opts)
+        status, _ = run_timing(opts)
+    except (TimingCheckError, BusTimingError, FloorError) as exc:
+        raise ScenarioError(str(exc)) from None
+    print(f"report: {out / 'timing-report.md'} (and timing.json, floor-histogram.png, bus-histogram.png)")
+    return status
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -420,7 +463,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     handlers = {"run": cmd_run, "replay": cmd_replay, "view": cmd_view, "complexity": cmd_complexity,
-                "check": cmd_check, "bench": cmd_bench, "doctor": cmd_doctor, "tune": cmd_tune, "sweep": cmd_sweep}  # fmt: skip
+                "check": cmd_check, "bench": cmd_bench, "doctor": cmd_doctor, "tune": cmd_tune, "sweep": cmd_sweep, "timing": cmd_timing}  # fmt: skip
     try:
         return handlers[args.cmd](args)
     except ScenarioError as exc:

@@ -9,7 +9,6 @@ numbers, figures), results.json and results.csv, and comparison.rrd.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -18,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from emulator.bench.matrix import Case, CaseResult
+from emulator.run.runfolder import json_safe
 
 DEFAULT_SETS = ("paper", "tuned")
 DEFAULT_SCENARIOS = ("paper_nodist", "paper_dist")
@@ -48,17 +48,6 @@ def cases_of(opts: BenchOptions) -> list[Case]:
 
     names = opts.controllers or CONTROLLER_NAMES
     return [Case(c, gains_label(g), g, s, opts.duration) for s in opts.scenarios for g in opts.gains for c in names]
-
-
-def _sanitize(x: Any) -> Any:
-    """NaN and ±inf → None (JSON has neither), recursively."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _sanitize(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_sanitize(v) for v in x]
-    return x
 
 
 def complexity_of(gains: str, steps: int) -> tuple[dict[str, Any], list[dict]]:
@@ -208,7 +197,7 @@ def run_bench(opts: BenchOptions) -> Path:
         "realtime": opts.realtime,
         "engine": "real pair over the bus" if opts.realtime else "lockstep on the loopback bus",
     }
-    data = _sanitize(report.results_json(results, matrix, stable))
+    data = json_safe(report.results_json(results, matrix, stable))
     report.write_json(out / "results.json", data)
     report.write_csv(out / "results.csv", data["runs"])
     when = time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(t_start))

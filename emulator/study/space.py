@@ -4,7 +4,8 @@ log space where that range spans decades, narrowed to the windows the paper stat
 FOSMC memory length) are not searched: they keep the start set's values.
 
 A range that starts at 0 (a boundary layer, a filter, a gain that may vanish) is searched in log
-space from hi·1e-6: 0 itself stands for "off", which that floor is in effect.
+space from hi·1e-6, or from a tenth of the paper's or the start's value where that is lower, so
+that the space holds both: 0 itself stands for "off", which that floor is in effect.
 """
 
 from __future__ import annotations
@@ -41,8 +42,10 @@ def searchable(controller: str) -> list[str]:
     return [n for n, p in law_params(controller).items() if p.kind in ("gain", "option") and not p.integer]
 
 
-def search_space(controller: str, names: list[str] | None = None) -> list[Dim]:
-    """The dimensions of a tune of ``controller``: ``names`` (default every searchable one)."""
+def search_space(controller: str, names: list[str] | None = None, keep: tuple[dict[str, Any], ...] = ()) -> list[Dim]:
+    """The dimensions of a tune of ``controller``: ``names`` (default every searchable one); a
+    range from 0 reaches down to a tenth of each positive value of the gain sets ``keep`` (the
+    paper's, the start's)."""
     allowed = searchable(controller)
     names = list(names or allowed)
     bad = [n for n in names if n not in allowed]
@@ -55,7 +58,8 @@ def search_space(controller: str, names: list[str] | None = None) -> list[Dim]:
         p = spec[n]
         lo, hi = PAPER_WINDOWS.get((controller, n), (p.lo, p.hi))
         if lo <= 0.0:
-            dims.append(Dim(n, hi * LOG_FLOOR, hi, True))
+            held = [float(g[n]) / 10.0 for g in keep if isinstance(g.get(n), (int, float)) and 0.0 < g[n] <= hi]
+            dims.append(Dim(n, min([hi * LOG_FLOOR, *held]), hi, True))
         else:
             dims.append(Dim(n, lo, hi, hi / lo >= DECADES))
     return dims

@@ -20,9 +20,10 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from emulator.run.runfolder import json_safe
 from emulator.study.jobs import RunJob, run_job
-from emulator.study.space import Dim, distributions, gains_of, infeasible, search_space
-from emulator.study.tune_data import Reference, TuneOptions, TuneResult, json_safe, storage_url
+from emulator.study.space import Dim, distributions, gains_of, infeasible, search_space, searchable
+from emulator.study.tune_data import Reference, TuneOptions, TuneResult, storage_url
 
 SAMPLERS = ("cmaes", "tpe", "random")
 STUDY_PREFIX = "pmsm-hil-tune"
@@ -89,6 +90,20 @@ def _scenario_key(path: str) -> dict[str, str]:
 
     p = Path(path)
     return {"name": p.stem, "sha256": hashlib.sha256(p.read_bytes()).hexdigest()[:16]}
+
+
+def fix_gains(controller: str, start: dict[str, Any], fix: dict[str, Any]) -> dict[str, Any]:
+    """The start gains with the ``--fix`` parameters set (they are not searched). Raises TuneError."""
+    from firmware_model.laws import law_params, validate_params
+
+    spec = law_params(controller)
+    bad = [k for k in fix if k not in spec]
+    if bad:
+        raise TuneError(f"--fix {bad[0]}: not a parameter of {controller}; allowed: {', '.join(spec)}")
+    try:
+        return validate_params(controller, {**start, **fix})
+    except ValueError as exc:
+        raise TuneError(f"--fix: {exc}") from None
 
 
 def make_sampler(kind: str, seed: int, space: list[Dim], x0: dict[str, float], batch: int) -> Any:
@@ -162,9 +177,11 @@ def tune(opts: TuneOptions) -> TuneResult:
         start_gains = gain_set(opts.start)[opts.controller]
     except (GainsError, KeyError) as exc:
         raise TuneError(f"--start {opts.start}: {exc if isinstance(exc, GainsError) else f'has no gains for {opts.controller}'}") from None
+    start_gains = fix_gains(opts.controller, start_gains, opts.fix)
     paper_gains = gain_set("paper")[opts.controller]
     try:
-        space = search_space(opts.controller, list(opts.params))
+        names = list(opts.params) or [n for n in searchable(opts.controller) if n not in opts.fix]
+        space = search_space(opts.controller, names, keep=(paper_gains, start_gains))
     except ValueError as exc:
         raise TuneError(str(exc)) from None
     dists = distributions(space)
@@ -258,7 +275,9 @@ def _run_batches(study: Any, opts: TuneOptions, engine: Any, space: list[Dim], d
         batch = list(running)
         while n < end:  # the asks of this batch, each with the sampler of its trial number
             study.sampler = make_sampler(opts.sampler, trial_seed(opts.seed, n), space, x0, opts.batch)
-            trial = study.ask(dists)
+            with warnings.catch_warnings():  # cmaes divides by zero on a one-dimensional space, harmlessly
+                warnings.simplefilter("ignore", RuntimeWarning)
+                trial = study.ask(dists)
             if not prune_if_infeasible(trial, trial.params):
                 batch.append((trial.number, trial._trial_id, trial.params))
             n += 1

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,8 +20,9 @@ class TuneOptions:
     trials: int = 40
     seed: int = 1
     sampler: str = "cmaes"
-    start: str = "tuned"  # a set name or a gains file's absolute path
-    params: tuple[str, ...] = ()  # () = every searchable parameter
+    start: str = "paper"  # a set name or a gains file's absolute path
+    params: tuple[str, ...] = ()  # () = every searchable parameter not in ``fix``
+    fix: dict[str, Any] = field(default_factory=dict)  # parameters set on the start gains, not searched
     batch: int = DEFAULT_BATCH
     workers: int = 0
     scheduler: str | None = None
@@ -59,14 +59,3 @@ class TuneResult:
 def storage_url(opts: TuneOptions) -> str:
     """The study's storage URL: ``--storage``, else the SQLite file study.db in the output folder."""
     return opts.storage or f"sqlite:///{(opts.out / 'study.db').resolve()}"
-
-
-
-def json_safe(x: Any) -> Any:
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [json_safe(v) for v in x]
-    return x

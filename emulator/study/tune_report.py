@@ -10,9 +10,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from emulator.run.runfolder import json_safe
 from emulator.study.cost import TERMS
 from emulator.study.space import Dim
-from emulator.study.tune_data import Reference, TuneOptions, TuneResult, json_safe, storage_url
+from emulator.study.tune_data import Reference, TuneOptions, TuneResult, storage_url
 
 RPM = 60.0 / (2.0 * math.pi)
 TUNE_LINE = re.compile(r"^tune (\w+): ")

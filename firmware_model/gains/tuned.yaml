@@ -1,14 +1,16 @@
-# This project's gains for the paper's six laws under the ±10 A and Vdc/√3 limits (the laws and
-# their readings are those of the paper set; the options that earned these figures, boundary
-# layers, anti-windup, integral separation and the ė filter, are on where a law has them).
-# Found by CMA-ES (Optuna 5.1, seed 1, 200 trials; 300 for FOSMC) over each law's gains in lockstep
-# on paper_nodist and paper_dist, minimising the sum over both scenarios of
-#   ISE/ISE_bound + IAE/IAE_bound (whole run, r/min) + 0.5·overshoot[%] + 2·max(0, overshoot − 2)
-#   + steady-state total variation of iq* [A/s]/1000,
-# then rounded to 4 significant digits. README "The paper's controllers" gives the figures.
-conventional: {eps: 121.2, k: 797.9, a: 0.684, b: 0.2159, phi: 0, units: si}
-integral: {lam: 846.7, eps: 466.8, k: 194, a: 0.2805, b: 0.2876, phi: 2.718, e_int: 1.13, anti_windup: true, units: si}
-terminal: {c: 1803, alpha: 0.8365, k: 2.711e+04, delta_e: 1.478, sat: continuous, edot: difference, tau_d: 7.969e-05, anti_windup: true, units: si}
-fractional: {kp: 4.634, ki: 1.327, kd: 0.0001936, alpha: 0.7209, beta: 0.5365, w: 279, ks: 175.4, memory: 256, form: printed, phi: 0.04836, anti_windup: true}
-adaptive: {c: 1274, eta1: 11.6, eta2: 0.1194, eta3: 1.57e+04, omega_r: 4.994e+04, H: 3.383e+05, gain_law: static, switching: printed, edot: difference, tau_d: 2.565e-05, phi: 26.59, anti_windup: true}
-super_twisting: {c: 1646, k1: 167, k2: 8232, phi: 8.69e+04, edot: difference, tau_d: 4.034e-05, anti_windup: true, units: si}
+# Gains found by pmsm-hil tune (Optuna 5.1.0, sampler cmaes, lockstep runs on Dask) on
+# paper_nodist, paper_dist, minimising the cost 'paper':
+#   Σ over scenarios of 1·ise + 1·iae + 2·overshoot + 1·chatter + 0.1·limit (overshoot allowance 2 %, chatter scale 1000 A/s)
+# (emulator/study/cost.py). Each controller's command and its cost beside the start's and the paper's:
+# tune conventional: pmsm-hil tune conventional --trials 400 --seed 1 --sampler cmaes --start paper --cost paper --scenarios paper_nodist,paper_dist --batch 8 -> cost 6.091 (start 56.91, paper 56.91)
+# tune integral: pmsm-hil tune integral --trials 400 --seed 1 --sampler cmaes --start paper --cost paper --scenarios paper_nodist,paper_dist --batch 8 --fix anti_windup=true -> cost 6.185 (start 59.3, paper 59.3)
+# tune terminal: pmsm-hil tune terminal --trials 400 --seed 1 --sampler cmaes --start paper --cost paper --scenarios paper_nodist,paper_dist --batch 8 --fix anti_windup=true -> cost 6.094 (start 567.5, paper 567.5)
+# tune fractional: pmsm-hil tune fractional --trials 400 --seed 1 --sampler cmaes --start paper --cost paper --scenarios paper_nodist,paper_dist --batch 8 --fix anti_windup=true -> cost 6.176 (start 52.24, paper 52.24)
+# tune adaptive: pmsm-hil tune adaptive --trials 400 --seed 1 --sampler cmaes --start paper --cost paper --scenarios paper_nodist,paper_dist --batch 8 --fix anti_windup=true -> cost 6.187 (start 260.2, paper 260.2)
+# tune super_twisting: pmsm-hil tune super_twisting --trials 400 --seed 1 --sampler cmaes --start paper --cost paper --scenarios paper_nodist,paper_dist --batch 8 --fix anti_windup=true -> cost 6.253 (start 248.4, paper 248.4)
+conventional: {eps: 3756.27, k: 81.7657, a: 0.581466, b: 0.487835, phi: 0.286991, units: si}
+integral: {lam: 1723.95, eps: 149.512, k: 0.174984, a: 0.77184, b: 0.665779, phi: 0.4168, e_int: 0.0385088, anti_windup: true, units: si}
+terminal: {c: 2873.36, alpha: 0.772394, k: 266.435, delta_e: 0.0125354, sat: continuous, edot: difference, tau_d: 1.83429e-07, anti_windup: true, units: si}
+fractional: {kp: 1.58502, ki: 0.231712, kd: 1.55795e-05, alpha: 0.701056, beta: 0.642194, w: 1125.09, ks: 22.7688, memory: 256, form: printed, phi: 0.860984, anti_windup: true}
+adaptive: {c: 1755.72, eta1: 6.44628, eta2: 4.686, eta3: 0.182113, omega_r: 16.3231, H: 105.843, gain_law: static, switching: printed, edot: difference, tau_d: 0.000474297, phi: 0.218909, anti_windup: true}
+super_twisting: {c: 2377.36, k1: 134.51, k2: 0.738373, phi: 44718.2, edot: difference, tau_d: 2.92146e-07, anti_windup: true, units: si}

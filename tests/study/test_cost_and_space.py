@@ -71,6 +71,9 @@ def test_the_search_space_is_the_allowed_range_log_scaled_where_it_spans_decades
         assert p.lo <= d.lo < d.hi <= p.hi
         if lo == 0.0:
             assert d.log and d.lo == pytest.approx(hi * LOG_FLOOR) and d.hi == hi
+            paper = gain_set("paper")[name][d.name]
+            widened = {x.name: x for x in search_space(name, [d.name], keep=(gain_set("paper")[name],))}[d.name]
+            assert widened.lo == pytest.approx(min(hi * LOG_FLOOR, paper / 10 if paper > 0 else math.inf))
         else:
             assert (d.lo, d.hi) == (lo, hi) and d.log == (hi / lo >= 100)
     assert all(spec[n].kind in ("gain", "option") and not spec[n].integer for n in searchable(name))

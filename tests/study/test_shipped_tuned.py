@@ -41,7 +41,7 @@ def test_the_tuned_gains_keep_the_paper_design_conditions(name):
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_the_quoted_cost_is_what_the_gains_cost(name):
-    command, quoted, paper_quoted = _header()[name]
+    _, quoted, paper_quoted = _header()[name]
     cost = BUILTIN_COSTS[DEFAULT_COST]
     scen = [str(resolve_scenario_path(s).resolve()) for s in ("paper_nodist", "paper_dist")]
 

@@ -51,7 +51,8 @@ def test_the_best_is_the_least_cost_and_beats_the_paper(one_worker):
     done = [t for t in data["trials"] if t["state"] == "COMPLETE"]
     best = min(done, key=lambda t: t["cost"])
     assert data["best_trial"] == best["number"] and data["best"]["cost"] == pytest.approx(best["cost"])
-    assert data["best"]["cost"] <= data["start"]["cost"] + 1e-12 < data["paper"]["cost"]
+    assert data["best"]["cost"] <= data["start"]["cost"] and data["best"]["cost"] < data["paper"]["cost"]
+    assert data["start"]["gains"] == data["paper"]["gains"]  # the default start is the paper's table
     # trial 0 is the start set itself (eps and k are inside their search ranges)
     assert done[0]["number"] == 0 and done[0]["cost"] == pytest.approx(data["start"]["cost"])
     for f in ("report.md", "cost_per_trial.png", "response.png", "study.db"):
@@ -143,6 +144,8 @@ def test_a_study_resumed_with_other_settings_is_refused(one_worker, tmp_path):
     (("--params", "eps,lam"), "not a searchable parameter"),
     (("--start", "/nonexistent/gains.yaml"), "nor a gains file"),
     (("--trials", "0"), "--trials"),
+    (("--fix", "wobble=1"), "not a parameter of conventional"),
+    (("--fix", "a=7"), "outside"),
     (("--scenarios", "nope"), "no such scenario"),
 ])  # fmt: skip
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, extra, word):
@@ -160,3 +163,21 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, extra, word):
     assert word in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
     assert not out.exists()
+
+
+def test_a_journal_storage_holds_the_study_optuna_reads(tmp_path):
+    import optuna
+
+    journal = tmp_path / "study.log"
+    p = cli("tune", "conventional", "--params", "eps", "--scenarios", "paper_nodist", "--duration", "0.1",
+            "--trials", "3", "--batch", "2", "--workers", "1", "--quiet", "--storage", f"journal:{journal}",
+            "--out", str(tmp_path / "out"), timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert not (tmp_path / "out" / "study.db").exists()
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    study = optuna.load_study(study_name="pmsm-hil-tune-conventional",
+                              storage=JournalStorage(JournalFileBackend(str(journal))))  # fmt: skip
+    data = json.loads((tmp_path / "out" / "study.json").read_text())
+    assert [t.value for t in study.trials] == [t["cost"] for t in data["trials"]]
