@@ -9,7 +9,10 @@ timeout): the most the channel and the two processes carry. Figures: sent, answe
 answered), late (answered after one period: a late command), the round-trip histogram (1 µs
 bins) and percentiles, and the bus load the traffic would put on a classical CAN bus.
 
-Run the peer as ``python -m emulator.analysis.bus_timing --pong --interface I --channel C``.
+Both ends are pinned (where CPUs are given) and poll the bus without blocking (SCHED_OTHER: a
+SCHED_FIFO poll would be RT-throttled), so the round trip is the transport's and python-can's,
+not a wake-up's. Run the peer as ``python -m emulator.analysis.bus_timing --pong --interface I
+--channel C``.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from canbus.bus import refresh_peers
 from canbus.busload import classical_frame_bits
 from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK, seq_unwrap
 from emulator.analysis.timing_stats import histogram, summary
+from emulator.runtime.realtime import configure_process
 
 PING = SPEED_FEEDBACK.frame_id
 PONG = CURRENT_COMMAND.frame_id
@@ -40,19 +44,29 @@ class BusTimingError(RuntimeError):
     """The channel or the peer could not be used; ``str()`` is one line."""
 
 
+IDLE_S = 30.0  # the peer gives up after this long without a frame
+
+
 def pong_main(interface: str, channel: str, cpu: int | None) -> int:
-    """The peer: answer each ping with a pong of the same Seq until STOP (or 30 s of silence)."""
-    if cpu is not None:
-        os.sched_setaffinity(0, {cpu})
+    """The peer: answer each ping with a pong of the same Seq until STOP (or 30 s of silence),
+    polling the bus without blocking, so that its wake-up is not part of the round trip."""
+    configure_process(cpu=cpu, fifo_priority=None, freeze_gc=False, lock_memory=False)
     bus = can.Bus(interface=interface, channel=channel)
     print(READY, flush=True)
     pack = CURRENT_COMMAND.struct.pack
     unpack = SPEED_FEEDBACK.struct.unpack_from
     answer = can.Message(arbitration_id=PONG, is_extended_id=False, data=bytes(CURRENT_COMMAND.dlc))
+    recv, mono = bus.recv, time.monotonic
     try:
+        last = mono()
         while True:
-            msg = bus.recv(30.0)
-            if msg is None or msg.arbitration_id == STOP:
+            msg = recv(0.0)
+            if msg is None:
+                if mono() - last > IDLE_S:
+                    break
+                continue
+            last = mono()
+            if msg.arbitration_id == STOP:
                 break
             if msg.arbitration_id != PING:
                 continue
@@ -107,7 +121,8 @@ def ping_pong(interface: str, channel: str, seconds: float, period_us: float, mo
             proc.kill()
             proc.wait()
     bits = classical_frame_bits(SPEED_FEEDBACK.dlc) + classical_frame_bits(CURRENT_COMMAND.dlc)
-    rate = res["sent"] / res["elapsed_s"] if res["elapsed_s"] else 0.0
+    # the load at the loop's rate (paced) or at the rate reached (flood)
+    rate = 1e6 / period_us if mode == "paced" else (res["sent"] / res["elapsed_s"] if res["elapsed_s"] else 0.0)
     res.update(mode=mode, interface=interface, channel=channel, period_us=period_us, seconds=seconds,
                frames_per_s=2.0 * rate, bus_load_1mbit_pct=100.0 * rate * bits / 1e6)  # fmt: skip
     return res
@@ -164,8 +179,8 @@ def _paced(bus: can.BusABC, seconds: float, period_us: float) -> dict[str, Any]:
     while k < n:
         slot = t0 + k * period
         now = ns()
-        while now < slot:
-            m = bus.recv((slot - now) * 1e-9)
+        while now < slot:  # poll for answers until this slot starts
+            m = bus.recv(0.0)
             now = ns()
             take(m, now)
         late = (now - slot) // period
@@ -204,11 +219,8 @@ def _flood(bus: can.BusABC, seconds: float) -> dict[str, Any]:
             k += 1
             continue
         deadline = t_sent[k] + int(FLOOD_TIMEOUT_S * 1e9)
-        while True:
-            left = deadline - ns()
-            if left <= 0:
-                break
-            m = bus.recv(left * 1e-9)
+        while ns() < deadline:
+            m = bus.recv(0.0)
             if m is not None and m.arbitration_id == PONG and seq_unwrap(k, unpack(m.data)[0]) == k:
                 rtt[k] = ns() - t_sent[k]
                 break

@@ -266,7 +266,7 @@ def restore_leftovers() -> list[Isolation]:
         except (OSError, ValueError, KeyError, TypeError):
             f.unlink(missing_ok=True)  # unreadable: nothing can be undone from it
             continue
-        if iso.owner and iso.owner != os.getpid() and process_alive(iso.owner):
+        if iso.owner and process_alive(iso.owner):  # this process included: it holds the isolation now
             continue
         restore(iso)
         done.append(iso)

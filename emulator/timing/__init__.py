@@ -3,9 +3,10 @@
 Four stages, each with a progress bar and a one-line verdict against a stated limit:
 
 1. **machine** — what the kernel and the machine say (emulator/analysis/machine_check.py);
-2. **floor** — a cyclictest-like pinned SCHED_FIFO loop on each CPU, in two shapes (``spin``:
-   busy-wait throughout; ``sleep``: sleep, then spin the last 25 µs, the plant's shape), with the
-   other CPUs idle and with a controller-shaped duty on them (emulator/analysis/floor.py);
+2. **floor** — a cyclictest-like pinned loop on each CPU, in two shapes (``spin``: busy-wait
+   throughout, SCHED_OTHER, the project's floor; ``sleep``: sleep, then spin the last 25 µs at
+   SCHED_FIFO 80, the plant's shape), with the other CPUs idle and with a controller-shaped duty
+   on them (emulator/analysis/floor.py);
 3. **bus** — a two-process ping-pong on the chosen python-can channel at the loop's rate and at
    full rate (emulator/analysis/bus_timing.py);
 4. **pair** (``--pair SCENARIO``) — the real pair for the same time, its late-command and overrun
@@ -63,6 +64,13 @@ def check_options(opts: TimingOptions) -> None:
         raise TimingCheckError(f"--cpus: CPU {bad[0]} is not available to this process (allowed: {allowed})")
     if (opts.interface is None) != (opts.channel is None):
         raise TimingCheckError("--interface and --channel go together (e.g. --interface socketcan --channel vcan0)")
+    if opts.pair is not None:
+        from emulator.run.scenario import ScenarioError, load_scenario
+
+        try:
+            load_scenario(opts.pair, pair_overrides(opts))
+        except ScenarioError as exc:
+            raise TimingCheckError(f"--pair {opts.pair}: {exc}") from None
     if opts.interface is not None:
         import can
 
@@ -105,7 +113,10 @@ def stage_floor(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
                 if load == "duty" else []  # fmt: skip
             try:
                 time.sleep(0.2 if duties else 0.0)
-                res = run_floor_in_subprocess(opts.seconds, cpu, opts.period_us, shape=shape, fifo_priority=FIFO_PRIORITY)
+                # the spin loop at SCHED_OTHER: at SCHED_FIFO it would measure RT throttling (the machine
+                # check names it), not the machine; the sleep loop at the plant's own SCHED_FIFO priority
+                fifo = FIFO_PRIORITY if shape == "sleep" else None
+                res = run_floor_in_subprocess(opts.seconds, cpu, opts.period_us, shape=shape, fifo_priority=fifo)
             finally:
                 for d in duties:
                     d.terminate()
@@ -164,15 +175,21 @@ def _floor_of(floor: dict[str, Any], cpu: int | None) -> float | None:
     return None
 
 
+def pair_overrides(opts: TimingOptions) -> dict[str, Any]:
+    """The pair's scenario overrides: the measurement's length, period and bus."""
+    ov: dict[str, Any] = {"duration": opts.seconds, "control_period": opts.period_us / 1e6}
+    if opts.interface is not None:
+        ov.update({"bus.interface": opts.interface, "bus.channel": opts.channel})
+    return ov
+
+
 def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
     import json
 
     from emulator.run.orchestrator import RunOptions, run
     from emulator.run.scenario import ScenarioError, load_scenario
 
-    ov: dict[str, Any] = {"duration": opts.seconds, "control_period": opts.period_us * 1e-6}
-    if opts.interface is not None:
-        ov.update({"bus.interface": opts.interface, "bus.channel": opts.channel})
+    ov = pair_overrides(opts)
     try:
         sc = load_scenario(opts.pair, ov)
     except ScenarioError as exc:
@@ -215,17 +232,22 @@ def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
     cpus = list(opts.cpus) or sorted(os.sched_getaffinity(0))
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     stages: dict[str, Any] = {}
-    stages["machine"] = stage_machine(opts)
-    print(f"machine: {stages['machine']['verdict']}")
-    stages["floor"] = stage_floor(opts, cpus)
-    print(f"floor: {stages['floor']['verdict']}")
-    stages["bus"] = stage_bus(opts, cpus)
-    print(f"bus: {stages['bus']['verdict']}")
+    plan = [("machine", lambda: stage_machine(opts)), ("floor", lambda: stage_floor(opts, cpus)),
+            ("bus", lambda: stage_bus(opts, cpus))]  # fmt: skip
     if opts.pair:
-        stages["pair"] = stage_pair(opts, stages["floor"])
-        print(f"pair: {stages['pair']['verdict']}")
+        plan.append(("pair", lambda: stage_pair(opts, stages["floor"])))
     data = {"schema": SCHEMA, "command": opts.command, "started": started, "seconds": opts.seconds,
-            "period_us": opts.period_us, "cpus": cpus, "stages": stages,
-            "ok": all(s["ok"] for s in stages.values())}  # fmt: skip
+            "period_us": opts.period_us, "cpus": cpus, "stages": stages}  # fmt: skip
+    try:
+        for name, stage in plan:
+            stages[name] = stage()
+            print(f"{name}: {stages[name]['verdict']}")
+    except BaseException as exc:  # a stage that fails or is interrupted: what was measured is still written
+        data["ok"] = False
+        data["unfinished"] = f"{name}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+        if stages:
+            write_outputs(opts.out, data)
+        raise
+    data["ok"] = all(s["ok"] for s in stages.values())
     write_outputs(opts.out, data)
     return (0 if data["ok"] else 1), data

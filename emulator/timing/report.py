@@ -57,7 +57,7 @@ def figures(out: Path, data: dict[str, Any]) -> list[Path]:
     floor = st.get("floor", {}).get("runs", [])
     if floor:
         traces = [(f"CPU {r['cpu']} {r['shape']}, others {r['load']}", r["lateness_us"]["histogram"]) for r in floor]
-        paths.append(_plot(traces, f"floor: lateness of a pinned SCHED_FIFO {data['period_us']:g} µs loop",
+        paths.append(_plot(traces, f"floor: lateness of a pinned {data['period_us']:g} µs loop",
                            "lateness after the deadline [µs] (1 µs bins)", out / "floor-histogram.png"))  # fmt: skip
     bus = st.get("bus", {}).get("runs", [])
     if bus:
@@ -84,12 +84,17 @@ def markdown(data: dict[str, Any], pngs: list[Path]) -> str:
     for name in ("machine", "floor", "bus", "pair"):
         if name in st:
             md.append(f"- **{name}**: {st[name]['verdict']}")
+    if data.get("unfinished"):
+        md.append(f"- **unfinished**: {data['unfinished']} (the stages above were measured; the rest were not)")
     md += ["", "## 1. Machine", "", "| finding | value | | fix |", "|---|---|---|---|"]
     for f in st["machine"]["findings"]:
         md.append(f"| {f['name']} | {f['value']} | {f['status']} | {f['fix']} |")
+    if "floor" not in st:
+        return "\n".join([*md, ""])
     md += ["", "## 2. Floor", "",
-           f"A pinned SCHED_FIFO (priority 80 where allowed) loop on absolute {data['period_us']:g} µs deadlines: `spin` "
-           "busy-waits throughout, `sleep` sleeps until 25 µs before each deadline and spins the rest (the plant's "
+           f"A pinned loop on absolute {data['period_us']:g} µs deadlines: `spin` busy-waits throughout at SCHED_OTHER "
+           "(the project's floor: at SCHED_FIFO a spin is throttled by the kernel's RT limit where one is set), "
+           "`sleep` sleeps until 25 µs before each deadline and spins the rest at SCHED_FIFO 80 (the plant's "
            f"shape). `duty`: the other CPUs run a controller-shaped duty (awake {st['floor']['duty_us'][0]:g} µs before "
            f"each boundary, busy {st['floor']['duty_us'][1]:g} µs after it). A period is missed when the loop is already "
            "past the next deadline.", "",
@@ -100,6 +105,8 @@ def markdown(data: dict[str, Any], pngs: list[Path]) -> str:
         md.append(f"| {r['cpu']} | {r['shape']} | {r['load']} | {r['miss_rate_pct']:.3g} % | {_us(lat['p50'])} | "
                   f"{_us(lat['p99'])} | {_us(lat['p99.9'])} | {_us(lat['max'])} | {r['longest_loss_periods']} | "
                   f"{(r.get('sched') or {}).get('policy', '–')} |")  # fmt: skip
+    if "bus" not in st:
+        return "\n".join([*md, ""])
     b = st["bus"]
     md += ["", "## 3. Bus", "",
            f"A ping-pong between two processes on `{b['interface']}` / `{b['channel']}`: `paced` at the loop's rate "
