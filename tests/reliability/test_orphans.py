@@ -131,3 +131,19 @@ def test_the_doctor_removes_shared_memory_of_dead_runs_only():
     finally:
         stale.unlink(missing_ok=True)
         live.unlink(missing_ok=True)
+
+
+def test_a_live_owner_keeps_its_isolation_record_and_a_dead_one_loses_it(tmp_path, monkeypatch):
+    """A record whose process lives (this one included: a benchmark that holds the isolation over
+    the runs it starts) is left alone; a dead owner's is restored and removed."""
+    import json as _json
+
+    monkeypatch.setattr(iso_mod, "STATE_DIR", tmp_path)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    for cpu, owner in ((0, os.getpid()), (1, dead.pid)):
+        (tmp_path / f"isolation-cpu{cpu}.json").write_text(_json.dumps(
+            {"cpu": cpu, "housekeeping": [], "owner": owner, "threads": [], "irqs": []}))  # fmt: skip
+    done = iso_mod.restore_leftovers()
+    assert [i.owner for i in done] == [dead.pid]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["isolation-cpu0.json"]
