@@ -132,7 +132,10 @@ def build_fixed(d: Design) -> FixedController:
         k = (
             pow_table(g["alpha"]),
             q_int(g["delta_e"] / U, Q_W, "delta_e"),
-            *qconst(inside, Q_W, Q_W),
+            # inside the layer both terms are taken from the Q32 product |e|^α·|e| at once: rounded
+            # to Q16 before the gain c, a small |e|^(1+α)/Δe would leave a dead zone around e = 0
+            *qconst(g["c"] * ua * inside, 2 * Q_W, Q_A),
+            *qconst(g["c"] * ua * inside * ic, 2 * Q_W, Q_I),
             *qconst(g["c"] * ua, Q_W, Q_A),
             *qconst(g["c"] * ua * ic, Q_W, Q_I),
             q_int(g["k"] * d.Ts * ic, Q_X, "k·Ts/χ", bits=55),

@@ -336,7 +336,8 @@ class FixedTerminal(FixedController):
     With v = k∫sgn s/χ the law is the integral form of ṡ = −k sgn s: substituting it into
     ė = −χ·iq − d gives s = −χv − (d − d̂), so v integrates the model mismatch and s → 0 in finite
     time, after which ė = −c|e|^α sat(e) (terminal attractor). ``sat: continuous`` is sat(e/Δe),
-    i.e. |e|^α·|e|/Δe inside ±Δe; ``sat: printed`` is |e|^α·e there (both ×IDM: U/Δe or U).
+    i.e. |e|^α·|e|/Δe inside ±Δe; ``sat: printed`` is |e|^α·e there; inside, both terms are taken
+    from the Q32 product |e|^α·|e| by normalised multiplies (no rounding before the gain c).
     States: ė (ed_prev, edot) Q12, s Q12 rad/s², u1_x = v in Q40 A (its view u1 Q16).
     """
 
@@ -349,24 +350,27 @@ class FixedTerminal(FixedController):
         self.u1_x = 0
 
     def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
-        (TA, DE, IDM, IDR, IDS, CSM, CSR, CSS, CIM, CIR, CIS, KTS) = self._k
+        (TA, DE, ISM, _, ISS, IUM, _, IUS, CSM, CSR, CSS, CIM, CIR, CIS, KTS) = self._k
         e, ff = self._front(wref_q16, w_q16, iq_q16)
         ed = self._edot(w_q16, dwref_q12)
         ae = e if e >= 0 else self._s32(-e, "abs_e")
-        ph = 0
+        ts = tu = 0  # c|e|^α sat(e) in s's Q12, and over χ in Q16 A
         if ae:
             ph = pow_frac(ae, TA)  # |e|^α, Q16
-            if ae < DE or (ae == DE and self.flags["printed"]):  # inside the layer: × |e|·IDM
-                ph = (((ph * ae + 32768) >> 16) * IDM + IDR) >> IDS
+            if ae < DE or (ae == DE and self.flags["printed"]):  # inside the layer: × |e|/Δe (or |e|)
+                x = ph * ae  # Q32, < 2^46 inside the layer
+                ts, tu = mul_norm(x, ISM, ISS), mul_norm(x, IUM, IUS)
+            else:
+                ts, tu = (ph * CSM + CSR) >> CSS, (ph * CIM + CIR) >> CIS
             if e < 0:
-                ph = -ph
-        s = self._s32(ed + ((ph * CSM + CSR) >> CSS), "s")
+                ts, tu = -ts, -tu
+        s = self._s32(ed + ts, "s")
         self.s = s
         if s:
             self.u1_x = self._integrate(self.u1_x, KTS if s > 0 else -KTS, self.imax_x, "v")
         v = (self.u1_x + LONG_RND) >> LONG_GUARD
         self.u1 = v
-        u = self._s32(((ph * CIM + CIR) >> CIS) + v, "law")
+        u = self._s32(tu + v, "law")
         return self._finish(u, ff)
 
 
