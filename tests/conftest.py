@@ -40,6 +40,16 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     )
 
 
+def assert_refused(p: subprocess.CompletedProcess, word: str, out: Path | None = None) -> None:
+    """Bad input's contract: exit 2, one line on stderr naming the problem (``word``), no
+    traceback, and (``out``) nothing written there."""
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert word in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr, p.stderr
+    if out is not None:
+        assert not out.exists(), sorted(out.rglob("*"))
+
+
 @pytest.fixture
 def kthreadd_on_every_cpu():
     """kthreadd (pid 2) allowed on every CPU for the test, as on a machine booted without isolcpus,

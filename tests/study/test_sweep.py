@@ -10,7 +10,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import cli
+from tests.conftest import assert_refused, cli
 
 SMALL = ("sweep", "paper_dist", "--controllers", "conventional,super_twisting", "--gains", "tuned",
          "--vary", "motor.J=1.5e-4:6e-4:2", "--duration", "0.3", "--quiet")  # fmt: skip
@@ -99,9 +99,7 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, extra, word):
     if "--vary" not in extra:
         base += ["--vary", "motor.J=1e-4:2e-4:2"]
     p = cli(*base, *extra, "--out", str(out), timeout=120)
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    assert word in p.stderr and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
-    assert not out.exists()
+    assert_refused(p, word, out)
 
 
 def test_a_sweep_without_vary_is_refused(tmp_path):

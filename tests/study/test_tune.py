@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPO, cli
+from tests.conftest import REPO, assert_refused, cli
 
 SMALL = ("tune", "conventional", "--params", "eps,k", "--scenarios", "paper_nodist", "--duration", "0.15",
          "--trials", "9", "--batch", "4", "--seed", "5", "--quiet")  # fmt: skip
@@ -159,10 +159,7 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, extra, word):
             i = args.index(flag)
             del args[i : i + 2]
     p = cli(*args, *extra, "--out", str(out), timeout=120)
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    assert word in p.stderr, p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
-    assert not out.exists()
+    assert_refused(p, word, out)
 
 
 def test_a_journal_storage_holds_the_study_optuna_reads(tmp_path):

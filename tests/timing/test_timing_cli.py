@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from emulator.analysis.machine_check import Finding, verdict
-from tests.conftest import cli
+from tests.conftest import assert_refused, cli
 
 
 def _hist_total(h: dict) -> int:
@@ -67,9 +67,7 @@ def test_every_stage_is_written_and_consistent(tmp_path):
 def test_bad_input_is_one_line(tmp_path, args, word):
     out = tmp_path / "t"
     p = cli("timing", "--seconds", "0.2", *args, "--out", str(out), "--quiet", timeout=120)
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    assert word in p.stderr and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
-    assert not out.exists()
+    assert_refused(p, word, out)
 
 
 def test_the_machine_verdict():
