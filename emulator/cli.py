@@ -9,6 +9,12 @@
     pmsm-hil doctor               undo what a killed run left (CPU isolation, shared memory)
     pmsm-hil bench [--gains …] [--scenarios …] [--controllers …] [--realtime] [--workers N] [--out DIR]
                                   the paper's benchmark: every controller × gain set × scenario, a report
+    pmsm-hil tune CONTROLLER [--trials N] [--seed S] [--sampler …] [--start …] [--cost …] [--workers N |
+                  --scheduler ADDRESS] [--storage URL] [--out DIR]   gains for a stated cost (Optuna, Dask)
+    pmsm-hil sweep SCENARIO --vary KEY=LO:HI:N [--monte-carlo N] [--controllers …] [--gains …] [--out DIR]
+                                  robustness: the plant varied, the firmware nominal
+    pmsm-hil timing [--seconds S] [--period-us P] [--interface I --channel C] [--pair SCENARIO]
+                                  is this machine and bus fit for the loop? machine, floors, bus, pair
 
 Bad input (scenario, flags, bus) prints one line and exits with status 2.
 """
