@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import re
 import resource
-import subprocess
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -144,10 +143,15 @@ def isolation() -> list[Finding]:
                    "" if iso else "boot with isolcpus=N (the plant's CPU); the run isolates what it can without it")]  # fmt: skip
     out.append(Finding("nohz_full", nohz or "none", "ok" if nohz else "info",
                        "" if nohz else "boot with nohz_full=N for a tickless plant CPU"))  # fmt: skip
-    running = subprocess.run(["pgrep", "-x", "irqbalance"], capture_output=True).returncode == 0
+    running = _process_running("irqbalance")
     out.append(Finding("irqbalance", "running" if running else "not running", "warn" if running else "ok",
                        "systemctl stop irqbalance (it moves IRQs back onto isolated CPUs)" if running else ""))  # fmt: skip
     return out
+
+
+def _process_running(comm: str) -> bool:
+    """A process named ``comm`` runs (read from /proc: no procps needed)."""
+    return any(d.name.isdigit() and _read(str(d / "comm")) == comm for d in Path("/proc").iterdir())
 
 
 def memory() -> list[Finding]:

@@ -85,8 +85,9 @@ def _fig_cost(study: Any, result: TuneResult, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
     ax.scatter(xs, ys, s=10, color="0.55", label="trial")
     ax.step(xs, best, where="post", color="C0", lw=2, label="best so far")
-    ax.axhline(result.start.cost, color="C1", ls="--", label=f"start ({result.start.cost:.3g})")
-    ax.axhline(result.paper.cost, color="C3", ls=":", label=f"paper ({result.paper.cost:.3g})")
+    if result.start.gains != result.paper.gains:
+        ax.axhline(result.start.cost, color="C1", ls="--", label=f"start ({result.start.cost:.3g})")
+    ax.axhline(result.paper.cost, color="C3", ls=":", label=f"paper{' = start' if result.start.gains == result.paper.gains else ''} ({result.paper.cost:.3g})")
     ax.set_yscale("log")
     ax.set_xlabel("trial")
     ax.set_ylabel("cost")
@@ -143,14 +144,15 @@ def _fig_response(result: TuneResult, opts: TuneOptions, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    refs = [(result.paper, "C3", ":"), (result.start, "C1", "--"), (result.best, "C0", "-")]
+    same = result.start.gains == result.paper.gains  # the default start: one line for both
+    refs = [(result.paper, "C3", ":"), *([] if same else [(result.start, "C1", "--")]), (result.best, "C0", "-")]
     n = len(opts.scenarios)
     fig, axes = plt.subplots(2, n, figsize=(6.5 * n, 6.5), dpi=110, squeeze=False, sharex="col")
     for j, scen in enumerate(opts.scenarios):
         name = Path(scen).stem
         for ref, color, ls in refs:
             sig = ref.signals[j]
-            label = f"{ref.label} (cost {ref.cost:.3g})"
+            label = f"{'paper = start' if same and ref is result.paper else ref.label} (cost {ref.cost:.3g})"
             axes[0][j].plot(sig["t"], sig["w"] * RPM, color=color, ls=ls, lw=1.2, label=label)
             axes[1][j].plot(sig["t"], sig["iq_ref"], color=color, ls=ls, lw=1.0, label=label)
         sig = result.best.signals[j]
