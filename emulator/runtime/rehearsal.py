@@ -69,8 +69,8 @@ class Rehearsal:
     def run(self, until_ns: int, *, spin_us: float = 0.0) -> dict[str, Any]:
         """Run the scratch node at the run's period until ``until_ns`` (CLOCK_MONOTONIC).
 
-        A paced node: ``{"ticks": n, "late_commands": m}`` (m stays 0: the peer answers each tick
-        at once). A served node: ``{"samples": n, "answered": m}``, the samples fed and the frames
+        A paced node: ``{"ticks": n, "late_commands": m, "window_us": the time it had}`` (m stays
+        0: the peer answers each tick at once). A served node: ``{"samples": n, "answered": m}``, the samples fed and the frames
         it sent back other than its heartbeat (m < n only if its receive path lost a frame).
         """
         node, peer = self.node, self.peer
@@ -87,7 +87,8 @@ class Rehearsal:
             # at most the run's own length: the scratch node's tables (load, reference) hold that many ticks
             ticks = run_ticks(node, PacedClock(t0, period_ns(node), int(spin_us * 1000)), node.n_ticks, after=answer,
                               until_ns=until_ns)  # fmt: skip
-            return {"ticks": ticks, "late_commands": int(node.late_commands)}
+            # the time it had: a node that reached its rehearsal late (a loaded machine) has none
+            return {"ticks": ticks, "late_commands": int(node.late_commands), "window_us": (until_ns - t0) / 1000}
         status_id = node.status_frame.frame_id
         counts = {"samples": 0, "answered": 0}
 

@@ -260,9 +260,19 @@ def _run_batches(study: Any, opts: TuneOptions, engine: Any, space: list[Dim], d
             bar.update()
         return bool(probs)
 
-    # a killed tune: a trial asked but not told; infeasible ones are pruned first, as they were asked
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        prune_if_infeasible(t, t.params)
+    # a killed tune: a trial asked but not told. One killed within its ask (created, not all its
+    # parameters set) finishes that ask with the sampler of its number, on the same stored trials
+    # (the later ones of its batch were not asked yet); infeasible ones are pruned, as they were asked
+    for t in sorted(study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)), key=lambda t: t.number):
+        if set(t.params) != set(dists):
+            study.sampler = make_sampler(opts.sampler, trial_seed(opts.seed, t.number), space, x0, opts.batch)
+            trial = Trial(study, t._trial_id)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                for name, d in dists.items():
+                    trial.suggest_float(name, d.low, d.high, log=d.log)
+        frozen = study._storage.get_trial(t._trial_id)
+        prune_if_infeasible(frozen, frozen.params)
     while True:
         trials = study.get_trials(deepcopy=False)
         running = [(t.number, t._trial_id, t.params) for t in trials if t.state == TrialState.RUNNING]

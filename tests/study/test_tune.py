@@ -178,3 +178,20 @@ def test_a_journal_storage_holds_the_study_optuna_reads(tmp_path):
                               storage=JournalStorage(JournalFileBackend(str(journal))))  # fmt: skip
     data = json.loads((tmp_path / "out" / "study.json").read_text())
     assert [t.value for t in study.trials] == [t["cost"] for t in data["trials"]]
+
+
+def test_a_tune_killed_within_an_ask_finishes_that_ask(one_worker, tmp_path):
+    """A kill between the creation of a trial and its parameters (inside Optuna's ask) leaves a
+    RUNNING trial without them: the resume completes that ask as it would have gone."""
+    import optuna
+
+    out = tmp_path / "cut"
+    short = [a if a != "9" else "5" for a in SMALL]  # trials 0 and 1–4: two whole batches
+    assert cli(*short, "--workers", "1", "--out", str(out), timeout=300).returncode == 0
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.load_study(study_name="pmsm-hil-tune-conventional", storage=f"sqlite:///{out / 'study.db'}")
+    study._storage.create_new_trial(study._study_id)  # trial 5, created, killed before its parameters
+    p = cli(*SMALL, "--workers", "1", "--out", str(out), timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert _trials(out) == _trials(one_worker)
+    assert (out / "gains.yaml").read_bytes() == (one_worker / "gains.yaml").read_bytes()
