@@ -17,9 +17,9 @@ fixed state before every sample (test_twins.sync). Then:
 from __future__ import annotations
 
 import math
+import os
 import random
 
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -81,13 +81,16 @@ def inputs(seed: int, n: int) -> list[tuple[float, float, float]]:
     return out
 
 
+DERANDOMIZE = os.environ.get("PMSM_HIL_RANDOM_DRAWS") != "1"  # set it to 1 to search new corners
+
+
 def q16(x: float) -> int:
     return round(x * 65536.0)
 
 
-# derandomize: the same 400 draws on every machine, so CI says the same thing twice; the corner a
-# random draw found is kept below as its own (failing) case until the bound or the firmware covers it
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+# derandomize: the same 400 draws on every machine, so CI says the same thing twice; a corner a
+# random draw found is kept below as its own case
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=DERANDOMIZE)
 @given(
     name=st.sampled_from(CONTROLLER_NAMES),
     us=st.lists(st.floats(0.0, 1.0), min_size=12, max_size=12),
@@ -121,11 +124,10 @@ def test_q_formats_hold_every_gain_in_range(name, us, picks, seed, eso):
         assert abs(y - yf) <= tol, f"{name} {g}: sample {k}: |Δiq*| = {abs(y - yf):.3e} A > {tol:.3e} A"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open: ASMC's static gain law η1|s| − η2|ṡ| with η1 ≈ 1.3e5 and η2 at its 1000 limit cancels two "
-    "1e9 terms to 5e6, and amplifies ė's rounding (edot: eso) beyond the twin bound by 5.6× (found by "
-    "hypothesis, seed 556)"))  # fmt: skip
 def test_adaptive_gain_law_cancellation_corner():
+    """A case a random draw found: ASMC's static gain law η1|s| − η2|ṡ| with η1 ≈ 1.3e5 and η2 at
+    its 1000 limit cancels two 1e9 terms to 5e6, so ė's rounding (edot: eso) reaches i_q*
+    through η2/Ts: within the bound that states that path."""
     test_q_formats_hold_every_gain_in_range.hypothesis.inner_test(
         name="adaptive", us=[0.0, 0.9104720865186466, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         picks=[1, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0], seed=556, eso=True)  # fmt: skip

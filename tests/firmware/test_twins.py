@@ -121,6 +121,11 @@ def stated_bound(fl, iq: float) -> float:
         b += g["ks"] * (TS if g["form"] == "printed" else 1.0 / g["kp"]) / CHI * ds / phi
     elif phi > 0.0 and n == "adaptive":
         b += fl.gain * TS / CHI * ds / phi
+    if n == "adaptive" and g["gain_law"] == "static" and g["omega_r"] < fl.gain < g["H"]:
+        # Ω = η1|s| − η2|ṡ| + η3 between its clamps moves with the rounding of s (½ LSB, and with
+        # edot: eso that of ė from the ESO's Q16 innovation, L1·2^−17/Ts), ṡ with twice it over Ts
+        ds_s = ds / 2 + (fl.design.eso_gains[0] * 2.0**-17 / TS if g["edot"] == "eso" else 0.0)
+        b += (g["eta1"] * ds_s + 2.0 * g["eta2"] * ds_s / TS) * TS / CHI
     return b
 
 
