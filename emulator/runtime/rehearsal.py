@@ -51,7 +51,8 @@ class Rehearsal:
 
         if interface not in ("virtual", "unixcan"):
             raise ValueError(f"rehearsal: interface must be virtual or unixcan, got {interface!r}")
-        tag = f"pmsmhil-rehearsal-{os.getpid()}-{secrets.token_hex(3)}"
+        # named as the run's segments are (pmsmhil-<pid>-…), so the doctor finds it if this node is killed
+        tag = f"pmsmhil-{os.getpid()}-rehearsal-{secrets.token_hex(3)}"
         self.bus: can.BusABC | None = None
         self.peer: can.BusABC | None = None
         self.ring: Any = None

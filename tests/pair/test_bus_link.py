@@ -60,7 +60,7 @@ def test_each_node_maps_only_its_own_shared_memory_and_the_start_time(tmp_path):
     assert p.returncode == 0, stderr
     tag = next(iter(n for n in plant_maps if n.endswith("-start")))[: -len("-start")]
     run_segments = {f"{tag}-{s}" for s in ("plant", "ctrl", "start", "frames")}
-    own_scratch = {n for n in ctrl_maps if n.startswith(f"pmsmhil-rehearsal-{ctrl}-")}  # its rehearsal's ring
+    own_scratch = {n for n in ctrl_maps if n.startswith(f"pmsmhil-{ctrl}-rehearsal-")}  # its rehearsal's ring
     assert ctrl_maps - own_scratch == {f"{tag}-ctrl", f"{tag}-start"}
     assert plant_maps & run_segments == {f"{tag}-plant", f"{tag}-frames", f"{tag}-start"}
 

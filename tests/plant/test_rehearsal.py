@@ -24,7 +24,7 @@ from tests.conftest import run_cli
 
 
 def _leftovers() -> set[str]:
-    return set(glob.glob("/dev/shm/*")) | set(glob.glob(str(channel_folder("pmsmhil-rehearsal-*"))))
+    return set(glob.glob("/dev/shm/*")) | set(glob.glob(str(channel_folder("pmsmhil-*-rehearsal-*"))))
 
 
 def _scratch(kind: str, sc, interface: str) -> Rehearsal:

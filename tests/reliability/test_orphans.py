@@ -121,16 +121,17 @@ def test_the_doctor_removes_shared_memory_of_dead_runs_only():
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     stale = Path(f"/dev/shm/pmsmhil-{dead.pid}-abc123-plant")
+    stale_rehearsal = Path(f"/dev/shm/pmsmhil-{dead.pid}-rehearsal-abc123")  # a killed node's scratch ring
     live = Path(f"/dev/shm/pmsmhil-{os.getpid()}-abc123-plant")
-    for seg in (stale, live):
+    for seg in (stale, stale_rehearsal, live):
         seg.write_bytes(b"\0" * 4096)
     try:
         out = _doctor()
         assert out.returncode == 0 and f"removed {stale}" in out.stdout, out.stdout
-        assert not stale.exists() and live.exists()
+        assert not stale.exists() and not stale_rehearsal.exists() and live.exists()
     finally:
-        stale.unlink(missing_ok=True)
-        live.unlink(missing_ok=True)
+        for seg in (stale, stale_rehearsal, live):
+            seg.unlink(missing_ok=True)
 
 
 def test_a_live_owner_keeps_its_isolation_record_and_a_dead_one_loses_it(tmp_path, monkeypatch):
