@@ -296,11 +296,13 @@ def test_sigterm_to_the_orchestrator(tmp_path):
         st = Path(f"/proc/{pid}/status")
         assert not st.exists() or "zombie" in st.read_text().lower(), (pid, st.read_text())
     n = pq.read_metadata(run_dir / "signals.parquet").num_rows
+    received = json.loads((run_dir / "faults.json").read_text())["plant"]["rx_frames"]
     for fmt in ("blf", "asc", "log"):
         with can.LogReader(str(run_dir / f"bus.{fmt}")) as reader:
             count = sum(1 for _ in reader)
-        # two feedback frames and one command per tick, in every format
-        assert count >= 3 * n - 10, (fmt, count, n, (run_dir / "faults.json").read_text())
+        # the plant's two feedback frames per tick and every frame it received (a command per
+        # answered tick: a loaded machine makes some late), in every format
+        assert count >= 2 * n + received - 10, (fmt, count, n, received)
 
 
 def test_a_pair_that_is_not_ready_in_time_is_stopped_and_named(tmp_path):
