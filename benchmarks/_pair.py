@@ -38,23 +38,20 @@ def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None,
     import sys
     import time
 
+    from emulator.analysis.floor import start_duty_subprocess
+
     if duty is None:
-        body = "while time.monotonic()<end: pass"
+        code = f"import os,time\nos.sched_setaffinity(0,{{{busy_cpu}}})\nend=time.monotonic()+{seconds + 5}\n" \
+               "while time.monotonic()<end: pass"  # fmt: skip
+        busy = subprocess.Popen([sys.executable, "-c", code])
     else:
-        before, after = (round(x * 1000) for x in duty)
-        body = ("from emulator.runtime.realtime import configure_process\n"
-                f"configure_process(cpu={busy_cpu},fifo_priority=70,freeze_gc=False,lock_memory=False)\n"
-                "ns=time.monotonic_ns\nP=100000\nt=ns()//P*P\nstop=int(end*1e9)\n"
-                f"while t<stop:\n t+=P\n d=t-{before}-ns()\n if d>0: time.sleep(d*1e-9)\n"
-                f" e=t+{after}\n while ns()<e: pass\n")  # fmt: skip
-    code = f"import os,time\nos.sched_setaffinity(0,{{{busy_cpu}}})\nend=time.monotonic()+{seconds + 5}\n{body}"
-    hog = subprocess.Popen([sys.executable, "-c", code])
+        busy = start_duty_subprocess(busy_cpu, seconds + 5, 100.0, *duty)
     try:
         time.sleep(0.2)
         return run_floor_in_subprocess(seconds, cpu=cpu)
     finally:
-        hog.kill()
-        hog.wait()
+        busy.kill()
+        busy.wait()
 
 
 def timed_run(scenario: str, seconds: float, *, viz: str = "save", controller: str = "controller",

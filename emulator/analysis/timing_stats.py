@@ -155,12 +155,14 @@ def _section(
     return out
 
 
-def _json_safe(obj: Any) -> Any:
+def json_safe(obj: Any) -> Any:
+    """Plain JSON data: NaN and ±inf → None, numpy scalars → Python, sets → sorted lists, keys →
+    str, anything else → its str, recursively."""
     if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
+        return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple, set, frozenset)):
         items = sorted(obj) if isinstance(obj, (set, frozenset)) else obj
-        return [_json_safe(v) for v in items]
+        return [json_safe(v) for v in items]
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
     if isinstance(obj, (int, np.integer)):
@@ -250,7 +252,7 @@ def timing_stats(
             "skipped_rate": "skipped / (ticks + skipped)",
             "histogram": "1 us bins [b, b+1), b = 0..999, [[bin, count]] non-zero only",
         },
-        "sched": _json_safe(sched if sched is not None else {}),
+        "sched": json_safe(sched if sched is not None else {}),
         **parts,
     }
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from emulator.analysis.timing_stats import json_safe
 from emulator.bench.matrix import Case, CaseResult
-from emulator.run.runfolder import json_safe
 
 DEFAULT_SETS = ("paper", "tuned")
 DEFAULT_SCENARIOS = ("paper_nodist", "paper_dist")

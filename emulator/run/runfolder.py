@@ -149,16 +149,5 @@ def json_default(o: Any) -> Any:
     raise TypeError(type(o))
 
 
-def json_safe(x: Any) -> Any:
-    """NaN and ±inf → None (JSON has neither), recursively through dicts, lists and tuples."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [json_safe(v) for v in x]
-    return x
-
-
 def write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(data, indent=2, default=json_default, allow_nan=False) + "\n", encoding="utf-8")

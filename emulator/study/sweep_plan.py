@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from emulator.bench import gains_label
 from emulator.study.jobs import RunJob
 
 
@@ -133,10 +134,6 @@ class SweepOptions:
     duration: float | None = None
     progress: bool = True
     command: str = ""
-
-
-def gains_label(spec: str) -> str:
-    return spec if "/" not in spec else Path(spec).stem
 
 
 def run_command(opts: SweepOptions, controller: str, gains: str, ov: dict[str, Any]) -> str:

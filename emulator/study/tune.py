@@ -20,7 +20,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from emulator.run.runfolder import json_safe
+from emulator.analysis.timing_stats import json_safe
 from emulator.study.jobs import RunJob, run_job
 from emulator.study.space import Dim, distributions, gains_of, infeasible, search_space, searchable
 from emulator.study.tune_data import Reference, TuneOptions, TuneResult, storage_url

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from emulator.run.runfolder import json_safe
+from emulator.analysis.timing_stats import json_safe
 from emulator.study.cost import TERMS
 from emulator.study.space import Dim
 from emulator.study.tune_data import Reference, TuneOptions, TuneResult, storage_url

@@ -168,13 +168,6 @@ def stage_bus(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
             "limits_pct": {"lost": BUS_LOST_LIMIT_PCT, "late": BUS_LATE_LIMIT_PCT}}  # fmt: skip
 
 
-def _floor_of(floor: dict[str, Any], cpu: int | None) -> float | None:
-    for r in floor.get("runs", []):
-        if r["cpu"] == cpu and r["shape"] == "spin" and r["load"] == "duty":
-            return r["miss_rate"]
-    return None
-
-
 def pair_overrides(opts: TimingOptions) -> dict[str, Any]:
     """The pair's scenario overrides: the measurement's length, period and bus."""
     ov: dict[str, Any] = {"duration": opts.seconds, "control_period": opts.period_us / 1e6}
@@ -203,7 +196,9 @@ def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
     ctrl_cpu = (t.get("controller", {}).get("sched") or {}).get("cpu_affinity", [None])[0]
     overrun = (t.get("plant", {}).get("overruns_total") or 0) / ticks
     late = t.get("late_command_rate") or 0.0
-    f_plant, f_ctrl = _floor_of(floor, plant_cpu), _floor_of(floor, ctrl_cpu)
+    from emulator.timing.report import spin_floor
+
+    f_plant, f_ctrl = spin_floor(floor, plant_cpu), spin_floor(floor, ctrl_cpu)
 
     def ratio(x: float, f: float | None) -> float | None:
         if f is None:

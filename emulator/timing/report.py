@@ -7,7 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from emulator.run.runfolder import json_safe, write_json
+from emulator.analysis.timing_stats import json_safe
+from emulator.run.runfolder import write_json
 
 
 def _dense(hist: dict[str, Any]) -> tuple[Any, int]:
@@ -123,15 +124,16 @@ def markdown(data: dict[str, Any], pngs: list[Path]) -> str:
         md += ["", "## 4. The pair", "", f"`{p['run_dir']}`: {p['status']}.", "",
                "| figure | rate | floor of its CPU (spin beside the duty) | ratio | limit |", "|---|---:|---:|---:|---:|",
                f"| plant overruns (CPU {p['plant_cpu']}) | {_pct(p['overrun_rate'])} | "
-               f"{_pct(_floor(st, p['plant_cpu']))} | {_ratio(p['overrun_floor_ratio'])} | {p['limit_ratio']:g}× |",
+               f"{_pct(spin_floor(st['floor'], p['plant_cpu']))} | {_ratio(p['overrun_floor_ratio'])} | {p['limit_ratio']:g}× |",
                f"| late commands (CPU {p['controller_cpu']}) | {_pct(p['late_command_rate'])} | "
-               f"{_pct(_floor(st, p['controller_cpu']))} | {_ratio(p['late_floor_ratio'])} | {p['limit_ratio']:g}× |"]  # fmt: skip
+               f"{_pct(spin_floor(st['floor'], p['controller_cpu']))} | {_ratio(p['late_floor_ratio'])} | {p['limit_ratio']:g}× |"]  # fmt: skip
     md += ["", "## Histograms", ""] + [f"![{p.stem}]({p.name})" for p in pngs] + [""]
     return "\n".join(md)
 
 
-def _floor(st: dict[str, Any], cpu: Any) -> float | None:
-    for r in st["floor"]["runs"]:
+def spin_floor(floor: dict[str, Any], cpu: Any) -> float | None:
+    """The miss rate of the spin loop beside the duty on ``cpu`` (the floor a pair's rate is judged against)."""
+    for r in floor.get("runs", []):
         if r["cpu"] == cpu and r["shape"] == "spin" and r["load"] == "duty":
             return r["miss_rate"]
     return None

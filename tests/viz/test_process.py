@@ -3,6 +3,7 @@ back with Rerun's own reader and compared with the rows the writers wrote."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -157,19 +158,33 @@ def test_save_mode_records_every_row(new_ring_name, tmp_path: Path) -> None:
     RrdReader(rrd).store()  # needs the footer/manifest: the file was finalised properly
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_mid_stream_keeps_every_row_written_before_it(new_ring_name, tmp_path: Path, sig) -> None:
+@contextlib.contextmanager
+def _viz_streaming(new_ring_name, run: Path, rows: int):
+    """A saving viz on a fresh plant ring that a writer fills; yields (viz, ring) once ``rows`` rows
+    are in (with the ring's name), and stops the writer and frees the ring afterwards."""
     plant = new_ring_name("plant")
     rp = TelemetryRing.create(plant, synth.PLANT_COLUMNS, 40000)
-    run = tmp_path / "run"
     writer = None
     try:
         viz = Viz("--run-dir", str(run), "--ring", plant, "--mode", "save")
         viz.wait_ready()
         writer = _writer(plant, "plant", 30000, 10000, close=False)
         deadline = time.monotonic() + 20
-        while rp.count < 6000 and time.monotonic() < deadline:
+        while rp.count < rows and time.monotonic() < deadline:
             time.sleep(0.01)
+        yield viz, rp, plant
+    finally:
+        if writer is not None:
+            writer.kill()
+            writer.wait()
+        rp.unlink()
+        rp.close()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_mid_stream_keeps_every_row_written_before_it(new_ring_name, tmp_path: Path, sig) -> None:
+    run = tmp_path / "run"
+    with _viz_streaming(new_ring_name, run, 6000) as (viz, rp, plant):
         before = rp.count
         assert before >= 6000
         viz.proc.send_signal(sig)
@@ -177,12 +192,6 @@ def test_signal_mid_stream_keeps_every_row_written_before_it(new_ring_name, tmp_
         assert rc == 0, err
         assert done["stopped_by"] == sig.name
         assert done["rings"][plant]["rows"] >= before
-    finally:
-        if writer is not None:
-            writer.kill()
-            writer.wait()
-        rp.unlink()
-        rp.close()
     rrd = run / "recording.rrd"
     _check_rows(rrd, [(plant, "plant")], before, None)
     RrdReader(rrd).store()
@@ -195,29 +204,14 @@ def test_a_burst_of_stop_signals_still_ends_in_a_finished_recording(new_ring_nam
     stresses that window. The viz must end, having said done, with its recording finalised; a
     signal of the burst that lands after it said done, while the interpreter exits (the default
     handlers are back by then), may end the process by that signal."""
-    plant = new_ring_name("plant")
-    rp = TelemetryRing.create(plant, synth.PLANT_COLUMNS, 40000)
     run = tmp_path / "run"
-    writer = None
-    try:
-        viz = Viz("--run-dir", str(run), "--ring", plant, "--mode", "save")
-        viz.wait_ready()
-        writer = _writer(plant, "plant", 30000, 10000, close=False)
-        deadline = time.monotonic() + 20
-        while rp.count < 3000 and time.monotonic() < deadline:
-            time.sleep(0.01)
+    with _viz_streaming(new_ring_name, run, 3000) as (viz, _, _):
         for i in range(3000):  # spaced, so that some arrive inside the handling of the one before
             viz.proc.send_signal((signal.SIGTERM, signal.SIGHUP, signal.SIGINT)[i % 3])
             time.sleep(0.0001 * (i % 7))
         rc, done, err = viz.finish()  # raises after 60 s if it hangs
         assert rc == 0 or -rc in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT), err
         assert done["stopped_by"] in ("SIGTERM", "SIGHUP", "SIGINT"), err
-    finally:
-        if writer is not None:
-            writer.kill()
-            writer.wait()
-        rp.unlink()
-        rp.close()
     RrdReader(run / "recording.rrd").store()  # finalised: footer written
 
 
