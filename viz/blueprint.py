@@ -1,5 +1,10 @@
 """Default viewer layout for a run: speed and currents on top, internals and timing below.
 
+Each plot shows the series whose path is in its subtree (`plot_of`). A series is a field of its
+ring's struct component (viz/layout.py), drawn by one ``SeriesLines`` visualizer whose
+``Scalars:scalars`` input is mapped to that field; the visualizer carries the legend, the colour,
+the zoom-out aggregation and the interpolation (a staircase for states and counters).
+
 Live: every plot shows a moving window of `window_s` seconds ending at the time cursor (the
 cursor follows the newest data while the viewer is in "follow" mode). Saved recording: the whole
 run. The viz process sends the live layout first and the whole-run layout at the end of the run,
@@ -8,9 +13,17 @@ so the recording.rrd opens on the whole run (the last activated blueprint wins).
 
 from __future__ import annotations
 
-import rerun.blueprint as rrb
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-__all__ = ["PLOT_ORIGINS", "TICKS_PER_S", "plot_of", "run_blueprint"]
+import rerun as rr
+import rerun.blueprint as rrb
+from rerun.blueprint.encodings import ComponentSourceKind, VisualizerComponentMapping
+
+if TYPE_CHECKING:
+    from viz.layout import RecordedSeries
+
+__all__ = ["PLOT_ORIGINS", "plot_of", "run_blueprint", "visualizer"]
 
 PLOT_ORIGINS = ("/speed", "/currents", "/controller", "/timing/plant", "/timing/ctrl", "/timing/misses",
                 "/voltages", "/load", "/bus/raw", "/bus", "/plant")
@@ -18,10 +31,8 @@ PLOT_ORIGINS = ("/speed", "/currents", "/controller", "/timing/plant", "/timing/
 
 
 def plot_of(path: str) -> str:
-    """The origin of the plot that shows entity `path` ("" if none)."""
+    """The origin of the plot that shows the series at `path` ("" if none)."""
     return next((o for o in PLOT_ORIGINS if path == o or path.startswith(o + "/")), "")
-
-TICKS_PER_S = 10_000  # Ts = 100 µs
 
 
 def _window(window_s: float | None) -> list[rrb.VisibleTimeRange] | None:
@@ -30,46 +41,73 @@ def _window(window_s: float | None) -> list[rrb.VisibleTimeRange] | None:
     return [
         rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
                              end=rrb.TimeRangeBoundary.cursor_relative()),
-        rrb.VisibleTimeRange("tick", start=rrb.TimeRangeBoundary.cursor_relative(
-            seq=-round(window_s * TICKS_PER_S)), end=rrb.TimeRangeBoundary.cursor_relative()),
     ]
 
 
+_STYLE = {  # entities.Style -> (aggregation policy, interpolation mode)
+    "line": (None, None),
+    "step": ("Max", "StepAfter"),
+    "spiky": ("Max", None),
+    "chatter": ("MinMax", None),
+}
+
+
+def visualizer(rs: RecordedSeries, color: tuple[int, int, int] | None = None) -> object:
+    """The ``SeriesLines`` visualizer that draws one recorded series (a struct field)."""
+    agg, interp = _STYLE[rs.series.style]
+    kwargs: dict[str, object] = {"names": rs.series.label}
+    if color is not None:
+        kwargs["colors"] = [color]
+    if agg is not None:
+        kwargs["aggregation_policy"] = agg
+    if interp is not None:
+        kwargs["interpolation_mode"] = interp
+    if not rs.series.visible:
+        kwargs["visible_series"] = [False]
+    return rr.SeriesLines(**kwargs).visualizer(mappings=[VisualizerComponentMapping(  # type: ignore[arg-type]
+        target="Scalars:scalars", source_kind=ComponentSourceKind.SourceComponent,
+        source_component=rs.component, selector=f".{rs.field}")])
+
+
 def _plot(name: str, origin: str, window: list[rrb.VisibleTimeRange] | None,
-          contents: list[str] | None = None) -> rrb.TimeSeriesView:
-    kwargs: dict[str, object] = {"name": name, "origin": origin}
-    if contents is not None:
-        kwargs["contents"] = contents
+          series: Sequence[RecordedSeries], colors: dict[str, tuple[int, int, int]]) -> rrb.TimeSeriesView:
+    """The plot of the series whose path is in `origin`'s subtree (and in no more specific plot)."""
+    mine = [rs for rs in series if plot_of(rs.series.path) == origin]
+    overrides: dict[str, list[object]] = {}
+    for rs in mine:
+        overrides.setdefault(rs.entity, []).append(visualizer(rs, colors.get(rs.series.path)))
+    kwargs: dict[str, object] = {"name": name, "origin": "/", "contents": list(overrides) or ["- /**"],
+                                 "overrides": overrides}
     if window is not None:
         kwargs["time_ranges"] = window
     return rrb.TimeSeriesView(**kwargs)  # type: ignore[arg-type]
 
 
-_NO_CLOCK = ["+ $origin/**", "- $origin/clock/**"]  # absolute clock readings (µs since T0) are not plotted
-
-
-def run_blueprint(*, live: bool, window_s: float = 0.5, title: str | None = None) -> rrb.Blueprint:
-    """The layout of one run; `live` selects the moving `window_s` window instead of the whole run."""
+def run_blueprint(series: Sequence[RecordedSeries], *, live: bool, window_s: float = 0.5, title: str | None = None,
+                  colors: dict[str, tuple[int, int, int]] | None = None) -> rrb.Blueprint:
+    """The layout of one run's `series`; `live` selects the moving `window_s` window instead of the
+    whole run; `colors`: series path -> colour."""
     w = _window(window_s if live else None)
-    top = rrb.Horizontal(
-        _plot("Speed [rad/s]", "/speed", w),
-        _plot("Currents [A]", "/currents", w),
-        name=title,
-    )
+    c = colors or {}
+
+    def plot(name: str, origin: str) -> rrb.TimeSeriesView:
+        return _plot(name, origin, w, series, c)
+
+    top = rrb.Horizontal(plot("Speed [rad/s]", "/speed"), plot("Currents [A]", "/currents"), name=title)
     bottom = rrb.Horizontal(
-        _plot("Controller internals", "/controller", w),
+        plot("Controller internals", "/controller"),
         rrb.Tabs(
-            _plot("Plant timing [µs]", "/timing/plant", w, contents=_NO_CLOCK),
-            _plot("Controller timing [µs]", "/timing/ctrl", w, contents=_NO_CLOCK),
-            _plot("Misses [counts]", "/timing/misses", w),
+            plot("Plant timing [µs]", "/timing/plant"),
+            plot("Controller timing [µs]", "/timing/ctrl"),
+            plot("Misses [counts]", "/timing/misses"),
             name="Timing",
         ),
         rrb.Tabs(
-            _plot("Voltages [V]", "/voltages", w),
-            _plot("Load [N·m]", "/load", w, contents=["+ $origin/**", "- $origin/raw/**"]),
-            _plot("Bus [frames/s, %, counts]", "/bus", w, contents=["+ $origin/**", "- /bus/raw/**"]),
-            _plot("Plant state", "/plant", w),
-            _plot("Raw bus integers [LSB]", "/bus/raw", w),
+            plot("Voltages [V]", "/voltages"),
+            plot("Load [N·m]", "/load"),
+            plot("Bus [frames/s, %, counts]", "/bus"),
+            plot("Plant state", "/plant"),
+            plot("Raw bus integers [LSB]", "/bus/raw"),
             name="Plant and bus",
         ),
         rrb.TextLogView(name="Events", origin="/events", columns=rrb.TextLogColumns(

@@ -122,6 +122,19 @@ class BusRates:
         """True if this ring has any frame counter (otherwise `feed` returns nothing)."""
         return bool(self._counters) or self._role == "plant"
 
+    def series(self) -> list[Series]:
+        """The series `feed` produces, in its order (each `Rate` of a feed is one row of each)."""
+        if not self.active:
+            return []
+        who = self._role
+        out = [Series(name, f"/bus/rate/{who}/{name}", f"{who} {name.replace('_', ' ')} [frames/s]")
+               for name in self._counters]
+        if who == "plant" and "tx_frames" not in self._counters:
+            out.append(Series("tx_estimate", "/bus/rate/plant/tx_estimate",
+                              "plant tx, estimated 2/tick + 10 Hz [frames/s]"))
+        out.append(Series("load", f"/bus/load/{who}", f"bus load seen by {who}, 111 bit/frame at 1 Mbit/s [%]"))
+        return out
+
     def feed(self, rows: np.ndarray) -> list[Rate]:
         """Rates over the interval since the previous batch's last row (or this batch's first row)."""
         if rows.shape[0] == 0 or not self.active:
@@ -170,10 +183,13 @@ class RowDerived:
     """Series computed row by row from a ring's columns (every row, like the raw ones).
 
     Controller ring: ``t_recv_us``/``t_send_us`` (µs since T0, 0 = no clock, as in lockstep) become
-    the reception and send times after t_k, and the cumulative count of commands sent after
-    t_(k+1) (deadline misses) if the ring has no ``deadline_miss`` column. With the inertia J
-    [kg·m²] of the run, the ESO's raw disturbance estimate d̂ [rad/s²] becomes T̂_L = −J·d̂ [N·m]
-    (the ESO lumps viscous friction in, so this is load plus B·ω).
+    the reception and send times after the start of the plant's tick k, and the cumulative count of
+    commands sent after the start of its tick k+1 (deadline misses, as the run folder counts them)
+    if the ring has no ``deadline_miss`` column. The plant's tick starts come from its ring
+    (``compute(..., starts_us=...)``); a plant that skipped periods starts tick k later than
+    T0 + k·Ts. Without them t_k = k·Ts and t_k + Ts stand in. With the inertia J [kg·m²] of the
+    run, the ESO's raw disturbance estimate d̂ [rad/s²] becomes T̂_L = −J·d̂ [N·m] (the ESO lumps
+    viscous friction in, so this is load plus B·ω).
     """
 
     def __init__(self, role: str, columns: tuple[str, ...] | list[str], *, inertia: float | None = None,
@@ -181,38 +197,58 @@ class RowDerived:
         cols = list(columns)
         ix = {c: i for i, c in enumerate(cols)}
         self._misses = 0.0
-        self.items: list[tuple[Series, Callable[[np.ndarray], np.ndarray]]] = []
+        self.needs_plant_starts = False
+        self.items: list[tuple[Series, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]]] = []
         if role != "ctrl":
             return
-        it = ix["t"]
-        deadline_us = ts * 1e6
+        period_us = ts * 1e6
 
-        def since_tk(j: int) -> Callable[[np.ndarray], np.ndarray]:
-            def f(c: np.ndarray) -> np.ndarray:
-                return np.where(c[j] != 0.0, c[j] - 1e6 * c[it], np.nan)
+        def since_start(j: int) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+            def f(c: np.ndarray, start: np.ndarray, _next: np.ndarray) -> np.ndarray:
+                return np.where(c[j] != 0.0, c[j] - start, np.nan)
             return f
 
         if "t_recv_us" in ix:
+            self.needs_plant_starts = True
             self.items.append((Series("t_recv_us", "/timing/ctrl/rx_after_tk_us",
-                                      "y_k received after t_k [µs]", "spiky"), since_tk(ix["t_recv_us"])))
+                                      "y_k received after the plant's tick k started [µs]", "spiky"),
+                               since_start(ix["t_recv_us"])))
         if "t_send_us" in ix:
-            send = since_tk(ix["t_send_us"])
+            self.needs_plant_starts = True
+            send = since_start(ix["t_send_us"])
             self.items.append((Series("t_send_us", "/timing/ctrl/send_after_tk_us",
-                                      f"u_k sent after t_k [µs] (deadline {deadline_us:g})", "spiky"), send))
+                                      f"u_k sent after the plant's tick k started [µs] (period {period_us:g})",
+                                      "spiky"), send))
             if "deadline_miss" not in ix:
-                def misses(c: np.ndarray) -> np.ndarray:
-                    late = np.nan_to_num(send(c), nan=0.0) > deadline_us
+                j_send = ix["t_send_us"]
+
+                def misses(c: np.ndarray, _start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+                    late = (c[j_send] != 0.0) & (c[j_send] > nxt)
                     out = self._misses + np.cumsum(late)
                     if len(out):
                         self._misses = float(out[-1])
                     return out.astype(np.float64)
                 self.items.append((Series("t_send_us", "/timing/misses/ctrl/deadline_misses",
-                                          "deadline misses, u_k after t_(k+1) [cumulative]", "step"), misses))
+                                          "deadline misses, u_k sent after the plant's tick k+1 started "
+                                          "[cumulative]", "step", integer=True), misses))
+        self._it = ix["t"]
+        self._period_us = period_us
         if inertia is not None and ESO_DISTURBANCE in ix:
             j_raw, J = ix[ESO_DISTURBANCE], float(inertia)
             self.items.append((Series(ESO_DISTURBANCE, "/load/eso", "T̂_L = −J·d̂, ESO (load + friction) [N·m]"),
-                               lambda c: -J * c[j_raw]))
+                               lambda c, _s, _n: -J * c[j_raw]))
 
-    def compute(self, cols: np.ndarray) -> list[tuple[Series, np.ndarray]]:
-        """`cols`: the batch by column (ncols, n). Returns (series, values) for each derived series."""
-        return [(s, np.ascontiguousarray(f(cols), dtype=np.float64)) for s, f in self.items]
+    def compute(self, cols: np.ndarray, starts_us: np.ndarray | None = None,
+                next_starts_us: np.ndarray | None = None) -> list[tuple[Series, np.ndarray]]:
+        """`cols`: the batch by column (ncols, n); `starts_us`, `next_starts_us`: the plant's start of
+        tick k and of tick k+1 for each row [µs since T0] (None: k·Ts and (k+1)·Ts). Returns (series,
+        values) for each derived series."""
+        if self.items and self.needs_plant_starts:
+            if starts_us is None:
+                starts_us = 1e6 * cols[self._it]
+            if next_starts_us is None:
+                next_starts_us = starts_us + self._period_us
+        else:
+            starts_us = next_starts_us = np.empty(0)
+        return [(s, np.ascontiguousarray(f(cols, starts_us, next_starts_us), dtype=np.float64))
+                for s, f in self.items]

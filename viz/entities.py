@@ -1,9 +1,10 @@
-"""Where each ring column goes in the Rerun entity tree, and how it is drawn.
+"""Which series a ring's columns become, where they are plotted, and how they are drawn.
 
-The declarations are viz/signals.py's (one per signal: entity path, legend with unit, style).
+The declarations are viz/signals.py's (one per signal: series path, legend with unit, style).
 Columns a ring has beyond them go under ``/controller/<name>`` (under ``/controller/<role>/<name>``
-if that path is already taken). ``k`` and ``t`` are the timelines (``tick`` and ``sim_time``),
-not series.
+if that path is already taken). ``k`` and ``t`` are the timeline (``sim_time``), not series;
+signals declared ``recorded=False`` (absolute clocks) stay in signals.parquet only. Where a series
+is stored in the recording is viz/layout.py's job.
 """
 
 from __future__ import annotations
@@ -24,11 +25,12 @@ T̂_L = −J·d̂ [N·m] against T_L (viz/derived.py)."""
 class Series:
     """One ring column shown as one scalar series."""
 
-    column: str
-    path: str
-    label: str
+    column: str  # the ring column it comes from
+    path: str  # series path: its plot (viz.blueprint.plot_of) and its name in readers
+    label: str  # legend, with its unit
     style: Style = "line"
     visible: bool = True
+    integer: bool = False  # integer by construction: stored as int32
 
 
 Role = Literal["plant", "ctrl", "other"]
@@ -55,9 +57,10 @@ def map_columns(
 ) -> list[Series]:
     """Series for every column of a ring of `role` except the timelines ``k`` and ``t``.
 
-    `taken` (updated in place) holds entity paths already used by other rings, so that two rings
-    never write the same path. `torque_from_eso`: the caller derives T̂_L [N·m] from the raw ESO
-    estimate (viz/derived.py); without it the raw one [rad/s²] is plotted under /load.
+    `taken` (updated in place) holds series paths already used by other rings, so that two rings
+    never share a path. `torque_from_eso`: the caller derives T̂_L [N·m] from the raw ESO estimate
+    (viz/derived.py), which is then not recorded itself; without it the raw one [rad/s²] is
+    plotted under /load.
     """
     taken = set() if taken is None else taken
     out: list[Series] = []
@@ -65,9 +68,12 @@ def map_columns(
         if c in ("k", "t"):
             continue
         decl = signal(role, c)
+        integer = False
         if decl is not None and decl.path is not None:
-            path, label, style, visible = decl.path, decl.legend, decl.style, decl.visible
-            if c == ESO_DISTURBANCE and not torque_from_eso:
+            if not decl.recorded or (c == ESO_DISTURBANCE and torque_from_eso):
+                continue
+            path, label, style, visible, integer = decl.path, decl.legend, decl.style, decl.visible, decl.integer
+            if c == ESO_DISTURBANCE:
                 path = "/load/eso_raw"
         else:
             path, label, style, visible = f"/controller/{c}", c, "line", True
@@ -79,5 +85,5 @@ def map_columns(
             path = f"{base}_{n}"
             n += 1
         taken.add(path)
-        out.append(Series(c, path, label, style, visible))
+        out.append(Series(c, path, label, style, visible, integer))
     return out

@@ -1,14 +1,16 @@
 """The viz process: telemetry rings -> Rerun (live viewer and/or recording.rrd in the run folder).
 
     python -m viz.process --run-dir D --ring NAME [--ring NAME ...] --mode save|live|off
-                          [--title T] [--cpu N[,M]] [--batch-ms 40] [--port 9876]
+                          [--title T] [--cpu N[,M]] [--batch-ms MS] [--port 9876]
 
-Every `--batch-ms` (20-50 ms is the intended range) it reads what each ring gained and sends it
-with ``send_columns``: one entity per column (see viz/entities.py), timelines ``tick`` (from ``k``)
-and ``sim_time`` (from ``t``, s). Every row goes into the recording, no decimation. Derived, per
-row: controller rx/send times after t_k, deadline misses, and T̂_L = −J·d̂ [N·m] when the run
-folder's scenario.yaml gives J (viz/derived.py RowDerived); per batch: bus rates (/bus/rate,
-/bus/load); and the event log (/events: load steps, drive-state changes, injected faults).
+Every `--batch-ms` (40 ms live, 250 ms when only saving) it reads what each ring gained and sends it
+with ``send_columns``: one entity per ring, every series a field of one struct per row, on the
+timeline ``sim_time`` (from ``t``, s; see viz/layout.py). Every row goes into the recording, no
+decimation. Derived, per row: controller rx/send times after the plant's tick start, deadline
+misses, and T̂_L = −J·d̂ [N·m] when the run folder's scenario.yaml gives J (viz/derived.py
+RowDerived); per batch: bus rates (/bus/rate, /bus/load); and the event log (/events: load
+steps, drive-state changes, injected faults). The blueprint (viz/blueprint.py) is sent once the
+rings are attached.
 
 Modes: ``save`` writes D/recording.rrd. ``live`` also streams to a viewer: spawned when $DISPLAY is
 set, otherwise a gRPC server is started and the command that connects a viewer is printed; the
@@ -32,7 +34,7 @@ import signal
 import sys
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -45,10 +47,13 @@ if TYPE_CHECKING:
 
     from viz.derived import BusRates, EventDetector, RowDerived
     from viz.entities import Series
+    from viz.layout import RingLayout
 
 RECORDING_NAME = "recording.rrd"
 APPLICATION_ID = "pmsm-hil"
 MAX_ROWS_PER_SEND = 8192  # bounds the chunk size after a stall (or a late start)
+LIVE_BATCH_MS = 40.0  # a viewer follows within a frame or two
+SAVE_BATCH_MS = 250.0  # ~2500 rows a chunk at 100 µs: LZ4 packs larger chunks tighter (docs/performance.md)
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
@@ -58,7 +63,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--mode", choices=("save", "live", "off"), default="save")
     p.add_argument("--title", default=None, help="recording name shown by the viewer")
     p.add_argument("--cpu", default=None, help="CPU(s) to run on, e.g. 0 or 0,2 (not the real-time CPU)")
-    p.add_argument("--batch-ms", type=float, default=40.0, help="send period [ms] (default 40)")
+    p.add_argument("--batch-ms", type=float, default=None,
+                   help=f"send period [ms] (default {LIVE_BATCH_MS:g} live, {SAVE_BATCH_MS:g} save)")
     p.add_argument("--port", type=int, default=9876, help="gRPC port in live mode (default 9876)")
     p.add_argument("--window", type=float, default=0.5, help="live plot window [s] (default 0.5)")
     p.add_argument("--attach-timeout", type=float, default=10.0, help="wait this long for the rings [s]")
@@ -66,6 +72,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                    help="write the recording here (e.g. on /dev/shm) during the run and move it into the "
                         "run folder when done: no disk writeback while the pair runs")  # fmt: skip
     a = p.parse_args(argv)
+    if a.batch_ms is None:
+        a.batch_ms = LIVE_BATCH_MS if a.mode == "live" else SAVE_BATCH_MS
     if not 1.0 <= a.batch_ms <= 1000.0:
         p.error(f"--batch-ms {a.batch_ms} outside [1, 1000]")
     return a
@@ -103,6 +111,7 @@ class _RingFeed:
     role: str
     series: list[Series]
     col: list[int]
+    layout: RingLayout
     events: EventDetector
     bus: BusRates
     row_derived: RowDerived
@@ -111,8 +120,36 @@ class _RingFeed:
     cursor: int = 0
     rows: int = 0
     lost: int = 0
-    styled: set[str] = field(default_factory=set)
-    last: dict[str, float] = field(default_factory=dict)  # entity path -> last value sent (send.rows_to_send)
+    pending: np.ndarray | None = None  # controller rows held until the plant's tick k+1 is known
+
+
+class _PlantStarts:
+    """The plant's tick start [µs since T0] by tick k, from its ring's ``t_start_us``."""
+
+    def __init__(self) -> None:
+        self.us = np.full(1 << 16, np.nan)
+        self.k_max = -1  # the newest tick whose start is known
+
+    def add(self, k: np.ndarray, start_us: np.ndarray) -> None:
+        ki = k.astype(np.int64)
+        ok = ki >= 0
+        if not ok.any():
+            return
+        top = int(ki[ok].max())
+        if top >= len(self.us):
+            grown = np.full(max(2 * len(self.us), top + 1), np.nan)
+            grown[: len(self.us)] = self.us
+            self.us = grown
+        self.us[ki[ok]] = start_us[ok]
+        self.k_max = max(self.k_max, top)
+
+    def at(self, k: np.ndarray) -> np.ndarray:
+        """Start of each tick of `k` (NaN when not known)."""
+        ki = k.astype(np.int64)
+        out = np.full(len(ki), np.nan)
+        ok = (ki >= 0) & (ki < len(self.us))
+        out[ok] = self.us[ki[ok]]
+        return out
 
 
 class _Stop:
@@ -161,10 +198,10 @@ class VizSession:
         """`inertia` J [kg·m²] turns the ESO's d̂ into T̂_L [N·m]; `ts` [s] is the control period."""
         from viz.derived import BusRates, EventDetector, RowDerived
         from viz.entities import map_columns, ring_role
-        from viz.send import ColorPicker, log_series_style
+        from viz.layout import RingLayout
+        from viz.send import ColorPicker
 
         self.rec = rec
-        self.colors = ColorPicker()
         self.feeds: list[_RingFeed] = []
         taken: set[str] = set()
         for ring in rings:
@@ -173,28 +210,36 @@ class VizSession:
             role = ring_role(ring.name, ring.columns)
             series = map_columns(role, ring.columns, taken, torque_from_eso=inertia is not None)
             row_derived = RowDerived(role, ring.columns, inertia=inertia, ts=ts)
-            for s in series + [d for d, _ in row_derived.items]:
-                log_series_style(rec, s, self.colors.pick(s.path))
+            bus = BusRates(ring.columns, role)
+            layout = RingLayout(role, ring.name, series + [d for d, _ in row_derived.items], bus.series(), ts)
+            layout.log_manifest(rec)
             self.feeds.append(_RingFeed(
                 ring=ring, name=ring.name, role=role, series=series,
-                col=[ring.columns.index(s.column) for s in series],
-                events=EventDetector(ring.columns), bus=BusRates(ring.columns, role), row_derived=row_derived,
+                col=[ring.columns.index(s.column) for s in series], layout=layout,
+                events=EventDetector(ring.columns), bus=bus, row_derived=row_derived,
                 ik=ring.columns.index("k"), it=ring.columns.index("t")))
+        self.feeds.sort(key=lambda f: f.role != "plant")  # the plant first: its tick starts serve the others
+        self.plant = next((f for f in self.feeds if f.role == "plant" and "t_start_us" in f.ring.columns), None)
+        self.starts = _PlantStarts()
+        picker = ColorPicker()
+        self.recorded = [rs for f in self.feeds for rs in f.layout.recorded()]
+        self.colors = {rs.series.path: picker.pick(rs.series.path) for rs in self.recorded}
         self.send_ms: list[float] = []
         self.batch_rows: list[int] = []
-        self.scalar_rows = 0  # rows of all series read from the rings
-        self.scalar_rows_sent = 0  # of which sent (the others equal both neighbours)
 
     def all_closed(self) -> bool:
         return all(f.ring.closed for f in self.feeds)
 
     def drained(self) -> bool:
-        return all(f.cursor == f.ring.count for f in self.feeds)
+        return all(f.cursor == f.ring.count for f in self.feeds) and all(f.pending is None for f in self.feeds)
 
-    def pump(self) -> int:
-        """Read every ring once and send what it gained. Returns the number of rows sent."""
-        from viz.entities import Series
-        from viz.send import index_columns, log_series_style, send_scalars, send_texts
+    def _plant_done(self) -> bool:
+        return self.plant is None or (self.plant.ring.closed and self.plant.cursor == self.plant.ring.count)
+
+    def pump(self, *, final: bool = False) -> int:
+        """Read every ring once and send what it gained (`final`: rows held for the plant's tick
+        starts too). Returns the number of rows sent."""
+        from viz.send import index_columns, send_texts
 
         t0 = time.perf_counter()
         total = 0
@@ -202,31 +247,32 @@ class VizSession:
             f.cursor, rows, lost = f.ring.read_since(f.cursor)
             if lost:
                 f.lost += lost
-                f.last.clear()  # the rows before the gap say nothing about the rows after it
                 k_first = rows[0, f.ik] if len(rows) else float(f.cursor)
                 t_first = rows[0, f.it] if len(rows) else 0.0
                 send_texts(self.rec, "/events", index_columns(np.array([k_first]), np.array([t_first])),
                            [f"viz lost {lost} rows of ring {f.name} (ring wrapped)"], ["ERROR"])
+            if f is self.plant and len(rows):
+                self.starts.add(rows[:, f.ik], rows[:, f.ring.columns.index("t_start_us")])
+            rows = self._release(f, rows, final)
             if len(rows) == 0:
                 continue
             for a in range(0, len(rows), MAX_ROWS_PER_SEND):
                 cols = np.ascontiguousarray(rows[a : a + MAX_ROWS_PER_SEND].T)  # contiguous per column
-                index = index_columns(cols[f.ik], cols[f.it])
-                for s, j in zip(f.series, f.col, strict=True):
-                    self._send_thinned(f, s.path, index, cols[j])
-                for s, values in f.row_derived.compute(cols):
-                    self._send_thinned(f, s.path, index, values)
+                values = [cols[j] for j in f.col]
+                if f.row_derived.items:
+                    starts = nxt = None
+                    if self.plant is not None and f.row_derived.needs_plant_starts:
+                        starts, nxt = self.starts.at(cols[f.ik]), self.starts.at(cols[f.ik] + 1)
+                        nxt = np.where(np.isnan(nxt), starts + f.layout.period_ns * 1e-3, nxt)
+                    values += [v for _, v in f.row_derived.compute(cols, starts, nxt)]
+                f.layout.send_signals(self.rec, cols[f.it], values)
             ev = f.events.feed(rows)
             if ev:
                 index = index_columns(np.array([e.k for e in ev]), np.array([e.t for e in ev]))
                 send_texts(self.rec, "/events", index, [e.text for e in ev], [e.level for e in ev])
-            for r in f.bus.feed(rows):
-                if r.path not in f.styled:
-                    derived = Series(r.path, r.path, r.label, "line")
-                    log_series_style(self.rec, derived, self.colors.pick(r.path))
-                    f.styled.add(r.path)
-                send_scalars(self.rec, r.path, index_columns(np.array([r.k]), np.array([r.t])),
-                             np.array([r.value]))
+            rates = f.bus.feed(rows)
+            if rates:
+                f.layout.send_rates(self.rec, rates[0].t, [r.value for r in rates])
             f.rows += len(rows)
             total += len(rows)
         if total:
@@ -234,27 +280,28 @@ class VizSession:
             self.batch_rows.append(total)
         return total
 
-    def _send_thinned(self, f: _RingFeed, path: str, index: list, values: np.ndarray) -> None:
-        """Send one series' batch without the rows that equal both neighbours (viz.send.rows_to_send)."""
-        from viz.send import rows_to_send, send_scalars, subset
-
-        keep = rows_to_send(values, f.last.get(path))
-        f.last[path] = float(values[-1])
-        self.scalar_rows += len(values)
-        if keep is None:
-            send_scalars(self.rec, path, index, values)
-            self.scalar_rows_sent += len(values)
-        else:
-            send_scalars(self.rec, path, subset(index, keep), np.ascontiguousarray(values[keep]))
-            self.scalar_rows_sent += int(keep.sum())
+    def _release(self, f: _RingFeed, rows: np.ndarray, final: bool) -> np.ndarray:
+        """The rows of `f` to send now. Rows whose derived timing needs the plant's start of tick k+1
+        wait (in order) until the plant's ring has it, or has ended."""
+        if f.pending is not None:
+            rows = np.concatenate([f.pending, rows]) if len(rows) else f.pending
+            f.pending = None
+        if (final or self.plant is None or f is self.plant or not f.row_derived.needs_plant_starts
+                or self._plant_done()):
+            return rows
+        ready = rows[:, f.ik] + 1 <= self.starts.k_max
+        n = len(rows) if ready.all() else int(np.argmin(ready))
+        if n < len(rows):
+            f.pending = rows[n:].copy()
+        return rows[:n]
 
     def stats(self) -> dict[str, object]:
         ms = np.array(self.send_ms) if self.send_ms else np.zeros(1)
         return {
-            "rings": {f.name: {"role": f.role, "rows": f.rows, "lost": f.lost, "series": len(f.series)}
+            "rings": {f.name: {"role": f.role, "rows": f.rows, "lost": f.lost, "series": len(f.layout.recorded()),
+                               "inexact_integers": f.layout.signals.inexact + f.layout.rates.inexact}
                       for f in self.feeds},
             "batches": len(self.send_ms),
-            "scalar_rows": {"read": self.scalar_rows, "sent": self.scalar_rows_sent},
             "rows_per_batch_mean": float(np.mean(self.batch_rows)) if self.batch_rows else 0.0,
             "send_ms": {"mean": float(ms.mean()), "p50": float(np.percentile(ms, 50)),
                         "p99": float(np.percentile(ms, 99)), "max": float(ms.max())},
@@ -352,13 +399,14 @@ def run(args: argparse.Namespace) -> int:
     session: VizSession | None = None
     rings: list[TelemetryRing] = []
     try:
-        rec.send_blueprint(run_blueprint(live=args.mode == "live", window_s=args.window, title=args.title))
         if connect and connect.startswith("rerun "):
             print(f"viz: no display; connect a viewer with:  {connect}", flush=True)
         try:
             rings = _attach_all(args.ring, args.attach_timeout, stop)
             inertia, ts = scenario_constants(run_dir)
             session = VizSession(rec, rings, inertia=inertia, ts=ts)
+            rec.send_blueprint(run_blueprint(session.recorded, live=args.mode == "live", window_s=args.window,
+                                             title=args.title, colors=session.colors))
         except RingError as exc:
             print(f"viz: {exc}", file=sys.stderr, flush=True)
             zero = index_columns(np.array([0]), np.array([0.0]))
@@ -372,7 +420,7 @@ def run(args: argparse.Namespace) -> int:
             closed = session.all_closed()  # read before draining: a closed writer has written its last row
             session.pump()
             if stopping or (closed and session.drained()):
-                session.pump()
+                session.pump(final=True)
                 break
             next_t += period
             delay = next_t - time.monotonic()
@@ -381,7 +429,7 @@ def run(args: argparse.Namespace) -> int:
             else:
                 next_t = time.monotonic()
         if args.mode == "live":
-            rec.send_blueprint(run_blueprint(live=False, title=args.title))
+            rec.send_blueprint(run_blueprint(session.recorded, live=False, title=args.title, colors=session.colors))
     except Exception as exc:  # keep the recording valid whatever happens
         print(f"viz: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         code = 1

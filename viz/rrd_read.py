@@ -1,10 +1,14 @@
 """Read a .rrd back with Rerun's own reader (``rerun.chunk.RrdReader``), for tests and tools.
 
-    read_scalars(path)  -> {entity_path: (tick int64 array, values float64 array)}   (rows as stored)
+    read_scalars(path)  -> {series: (tick int64 array, values float64 array)}   (rows as stored)
     latest_at(ticks, values, at) -> the value of a series at every tick of ``at``
     read_texts(path)    -> {entity_path: (tick array, [text], [level])}
-    read_labels(path)   -> {entity_path: legend name}   (static SeriesLines names)
+    read_labels(path)   -> {series: legend name}
     blueprint_count(path) -> number of blueprint stores in the file
+
+A series is named by its series path when it is a field of a ring's struct component (the
+entity's manifest says which, viz/layout.py; its ``tick`` is sim_time / Ts), and by its entity
+path when it is a ``Scalars`` entity of its own (comparison recordings, viz/multi.py).
 
 Chunks are streamed (works on files with or without the footer/manifest); rows of one entity are
 concatenated and ordered by the chosen sequence timeline (``tick`` by default).
@@ -12,6 +16,7 @@ concatenated and ordered by the chosen sequence timeline (``tick`` by default).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -22,9 +27,10 @@ import pyarrow as pa
 if TYPE_CHECKING:
     from rerun.chunk import Chunk
 
-__all__ = ["blueprint_count", "latest_at", "read_labels", "read_scalars", "read_texts"]
+__all__ = ["blueprint_count", "latest_at", "manifests", "read_labels", "read_scalars", "read_texts"]
 
 _SCALARS = "Scalars:scalars"
+_MANIFEST = "pmsm_hil:manifest"
 _TEXT = "TextLog:text"
 _LEVEL = "TextLog:level"
 _NAMES = "SeriesLines:names"
@@ -48,27 +54,67 @@ def _flat_single(col: pa.ChunkedArray | pa.Array, what: str) -> np.ndarray:
     return arr.flatten().to_numpy(zero_copy_only=False).astype(np.float64)
 
 
+def manifests(path: str | Path) -> dict[str, dict]:
+    """entity -> its manifest (viz/layout.py RingLayout.manifest), for every ring entity."""
+    out: dict[str, dict] = {}
+    for chunk in _chunks(path):
+        if chunk.is_static:
+            rb = chunk.to_record_batch()
+            if _MANIFEST in rb.schema.names:
+                out[chunk.entity_path] = json.loads(rb.column(_MANIFEST).to_pylist()[-1][0])
+    return out
+
+
+def _index(rb: pa.RecordBatch, timeline: str, period_ns: int | None) -> np.ndarray | None:
+    """The rows' index on `timeline` as int64 (``tick`` from sim_time / Ts for a ring entity)."""
+    names = rb.schema.names
+    if timeline in names:
+        idx = rb.column(timeline).to_numpy(zero_copy_only=False)
+    elif timeline == "tick" and period_ns and "sim_time" in names:
+        ns = rb.column("sim_time").to_numpy(zero_copy_only=False).astype("timedelta64[ns]").astype(np.int64)
+        ticks = np.rint(ns / period_ns).astype(np.int64)
+        if not np.array_equal(ticks * period_ns, ns):
+            raise ValueError(f"sim_time is not a whole number of periods of {period_ns} ns")
+        return ticks
+    else:
+        return None
+    if idx.dtype.kind == "m":
+        idx = idx.astype("timedelta64[ns]").astype(np.int64)
+    return idx.astype(np.int64)
+
+
 def read_scalars(path: str | Path, timeline: str = "tick") -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Every ``Scalars`` entity of the recording: (index on `timeline`, values), ordered by index."""
+    """Every series of the recording: (index on `timeline`, values), ordered by index."""
+    layout = manifests(path)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for chunk in _chunks(path):
         if chunk.is_static:
             continue
         rb = chunk.to_record_batch()
-        names = rb.schema.names
-        if _SCALARS not in names or timeline not in names:
+        ent = chunk.entity_path
+        man = layout.get(ent)
+        idx = _index(rb, timeline, man["period_ns"] if man else None)
+        if idx is None:
             continue
-        idx = rb.column(timeline).to_numpy(zero_copy_only=False)
-        if idx.dtype.kind == "m":
-            idx = idx.astype("timedelta64[ns]").astype(np.int64)
-        vals = _flat_single(rb.column(_SCALARS), chunk.entity_path)
-        parts.setdefault(chunk.entity_path, []).append((idx.astype(np.int64), vals))
+        if _SCALARS in rb.schema.names:
+            parts.setdefault(ent, []).append((idx, _flat_single(rb.column(_SCALARS), ent)))
+        for component, fields in (man["components"] if man else {}).items():
+            if component not in rb.schema.names:
+                continue
+            structs = rb.column(component)
+            structs = structs.combine_chunks() if isinstance(structs, pa.ChunkedArray) else structs
+            if not np.all(structs.value_lengths().to_numpy(zero_copy_only=False) == 1):
+                raise ValueError(f"{ent} {component}: expected one struct per row")
+            flat = structs.flatten()
+            for f in fields:
+                vals = flat.field(f["field"]).to_numpy(zero_copy_only=False).astype(np.float64)
+                parts.setdefault(f["path"], []).append((idx, vals))
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for ent, lst in parts.items():
+    for key, lst in parts.items():
         idx = np.concatenate([a for a, _ in lst])
         vals = np.concatenate([v for _, v in lst])
         order = np.argsort(idx, kind="stable")
-        out[ent] = (idx[order], vals[order])
+        out[key] = (idx[order], vals[order])
     return out
 
 
@@ -109,7 +155,7 @@ def read_texts(
 
 
 def read_labels(path: str | Path) -> dict[str, str]:
-    """Legend name (static ``SeriesLines`` names) of every entity that has one."""
+    """Legend of every series: from the manifests, and the static ``SeriesLines`` names of entities."""
     out: dict[str, str] = {}
     for chunk in _chunks(path):
         if not chunk.is_static:
@@ -119,6 +165,9 @@ def read_labels(path: str | Path) -> dict[str, str]:
             vals = rb.column(_NAMES).to_pylist()
             if vals and vals[-1]:
                 out[chunk.entity_path] = vals[-1][0]
+        if _MANIFEST in rb.schema.names:
+            man = json.loads(rb.column(_MANIFEST).to_pylist()[-1][0])
+            out.update({f["path"]: f["label"] for fields in man["components"].values() for f in fields})
     return out
 
 

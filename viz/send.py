@@ -1,20 +1,15 @@
-"""Thin, fast wrappers around ``RecordingStream.send_columns`` for scalar series and text logs.
+"""Fast wrappers around ``RecordingStream.send_columns`` for scalar series and text logs.
 
 ``rr.Scalars.columns(...)`` and ``rr.TimeColumn(...)`` re-validate and re-convert on every call
-(~70 and ~40 µs each); a batch of one ring sends ~30 entities with the same two index columns, so
+(~70 and ~40 µs each); a comparison sends one entity per signal and run with the same index, so
 the index arrays are built once per batch and the scalar column is built straight as the Arrow
 list array Rerun expects. Both objects implement the public ``TimeColumnLike`` / component-column
 protocol that ``send_columns`` consumes (``timeline_name``/``as_arrow_array`` and
 ``component_descriptor``/``as_arrow_array``).
 
 Timelines: ``tick`` (sequence, from column ``k``) and ``sim_time`` (duration, from ``t`` in s).
-
-Lossless thinning (:func:`rows_to_send`): a row that equals both its neighbours is left out. Rerun
-answers a query at any tick with the latest value at or before it, and draws a line between the
-rows it has, so a run of equal values kept at its two ends reads exactly as before and draws the
-same at full resolution (zoomed out, a pixel that averages over a step weighs its sides by rows). Most
-counters, states and flags (overruns, drive state, T_L, ω_ref, late, …) then cost a few rows per
-run instead of one per tick: a third of the scalar rows of a run.
+Used for the comparison recordings (viz/multi.py) and the event log; a run's ring series are
+stored by viz/layout.py.
 """
 
 from __future__ import annotations
@@ -27,8 +22,7 @@ import rerun as rr
 
 from viz.entities import Series
 
-__all__ = ["ColorPicker", "Index", "index_columns", "log_series_style", "rows_to_send", "send_scalars",
-           "send_texts", "subset"]
+__all__ = ["ColorPicker", "Index", "index_columns", "log_series_style", "send_scalars", "send_texts"]
 
 _SCALARS = rr.Scalars.descriptor_scalars()
 _offsets: list[pa.Array] = [pa.array(np.arange(8193, dtype=np.int32))]  # list offsets 0..n: sliced, grown on demand
@@ -96,34 +90,6 @@ def index_columns(k: np.ndarray, t: np.ndarray) -> list[Index]:
     tick = pa.array(np.rint(k).astype(np.int64), pa.int64())
     ns = np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64).view("timedelta64[ns]")
     return [Index("tick", tick), Index("sim_time", pa.array(ns, pa.duration("ns")))]
-
-
-def rows_to_send(values: np.ndarray, prev: float | None) -> np.ndarray | None:
-    """Mask of the rows of one series' batch that must be sent, or None when all of them must.
-
-    A row is left out when it equals the row before it and the row after it; ``prev`` is the
-    previous batch's last value of the series (None after a gap or at the start: then the first
-    row is always sent). The last row of a batch is always sent (its successor is not known yet),
-    so the newest value is in the recording at once. Rows are compared bit for bit (float64
-    patterns), so −0.0 stays −0.0 and a run of one NaN is thinned like any other run.
-    """
-    n = len(values)
-    if n == 0:
-        return None
-    bits = np.ascontiguousarray(values, dtype=np.float64).view(np.uint64)
-    same_prev = np.empty(n, dtype=bool)
-    same_prev[0] = prev is not None and bits[0] == np.float64(prev).view(np.uint64)
-    np.equal(bits[1:], bits[:-1], out=same_prev[1:])
-    same_next = np.zeros(n, dtype=bool)
-    same_next[:-1] = same_prev[1:]
-    keep = ~(same_prev & same_next)
-    return None if keep.all() else keep
-
-
-def subset(index: list[Index], keep: np.ndarray) -> list[Index]:
-    """The rows ``keep`` (bool mask) of every timeline column of ``index``."""
-    mask = pa.array(keep, pa.bool_())
-    return [Index(ix.timeline_name(), ix.as_arrow_array().filter(mask)) for ix in index]
 
 
 def send_scalars(rec: rr.RecordingStream, path: str, index: list[Index], values: np.ndarray) -> None:

@@ -1,7 +1,7 @@
-"""Every telemetry signal, declared once: its ring column, unit, entity path and legend.
+"""Every telemetry signal, declared once: its ring column, unit, series path and legend.
 
 The plant's and the controller's telemetry rings hold these columns in this order (the nodes write
-their rows in it); the viz takes each entity path and legend from here; signals.parquet takes the
+their rows in it); the viz takes each series path and legend from here; signals.parquet takes the
 units (and the controller's stored names); docs/interfaces.md's table is :func:`markdown_table`
 (a test keeps them equal). ``k`` and ``t`` are the rings' index columns and the recording's
 timelines (``tick``, ``sim_time``), not series.
@@ -9,8 +9,10 @@ timelines (``tick``, ``sim_time``), not series.
 Units: SI (rad/s, rad, A, V, N·m, s); µs for timing; ``count`` for counters (cumulative unless
 said); raw bus integers in counts of their DBC signal's LSB; ``1`` for flags and states.
 
-Entity tree (top level): /speed /currents /voltages /load /controller /timing/{plant,ctrl} (µs)
-/timing/misses (counts) /bus /plant /events. The blueprint (viz/blueprint.py) plots these subtrees.
+Series paths (top level): /speed /currents /voltages /load /controller /timing/{plant,ctrl} (µs)
+/timing/misses (counts) /bus /plant. A series path names a series and places it in a plot (the
+blueprint's plot of that subtree, viz/blueprint.py); the recording stores the series of one ring
+as fields of one entity (viz/layout.py), so a path is not a Rerun entity.
 """
 
 from __future__ import annotations
@@ -48,12 +50,19 @@ class Signal:
 
     name: str  # ring column
     unit: str  # of its values (see the module docstring)
-    path: str | None  # Rerun entity path (None: an index column)
+    path: str | None  # series path: its plot and its name in readers (None: an index column)
     label: str  # legend, without the unit
     style: Style = "line"
     visible: bool = True  # shown by default in its plot
     stored: str | None = None  # its name in signals.parquet, when it differs (controller columns)
     note: str | None = None  # shown in the legend's brackets instead of the unit
+    recorded: bool = True  # in recording.rrd (False: signals.parquet only, e.g. absolute clocks)
+
+    @property
+    def integer(self) -> bool:
+        """True when its values are integers by construction (counters, ticks, flags and states, raw
+        bus integers): the recording stores them as int32."""
+        return self.unit in ("count", "tick", "1") or self.unit.startswith(("2^-", "2π/"))
 
     @property
     def legend(self) -> str:
@@ -98,7 +107,7 @@ PLANT_SIGNALS: tuple[Signal, ...] = (
     _S("rx_bad", "count", "/bus/dropped/rx_bad", "plant rx rejected frames (malformed, foreign IDs, sequence out of range, unsigned RunControl)", "step"),
     _S("tx_dropped", "count", "/bus/dropped/tx_dropped", "plant tx dropped", "step"),
     _S("faults_injected", "count", "/bus/dropped/faults_injected", "faults injected", "step"),
-    _S("t_start_us", "µs", "/timing/plant/clock/t_start_us", "plant tick start since T0", visible=False),
+    _S("t_start_us", "µs", "/timing/plant/clock/t_start_us", "plant tick start since T0", recorded=False),
     _S("fb_status", "1", "/bus/plant/feedback_status", "CurrentFeedback DriveState << 8 | DriveFlags", visible=False),
     _S("tx_0x110", "count", "/bus/plant/counters/tx_0x110", "SpeedFeedback sent", visible=False),
     _S("tx_0x120", "count", "/bus/plant/counters/tx_0x120", "CurrentFeedback sent", visible=False),
@@ -134,8 +143,8 @@ CONTROLLER_FIELDS: tuple[Signal, ...] = (
 )
 CONTROLLER_TAIL: tuple[Signal, ...] = (
     _S("sat_count", "count", "/controller/saturation/sat_count", "saturations", "step", stored="ctrl_sat_count"),
-    _S("t_recv_us", "µs", "/timing/ctrl/clock/t_recv_us", "y_k received, since T0", visible=False, stored="ctrl_t_recv_us"),
-    _S("t_send_us", "µs", "/timing/ctrl/clock/t_send_us", "u_k sent, since T0", visible=False, stored="ctrl_t_send_us"),
+    _S("t_recv_us", "µs", "/timing/ctrl/clock/t_recv_us", "y_k received, since T0", stored="ctrl_t_recv_us", recorded=False),
+    _S("t_send_us", "µs", "/timing/ctrl/clock/t_send_us", "u_k sent, since T0", stored="ctrl_t_send_us", recorded=False),
     _S("exec_us", "µs", "/timing/ctrl/exec_us", "controller execution, rx to send", "spiky", stored="ctrl_exec_us"),
     _S("feedback_timeouts", "count", "/timing/misses/ctrl/feedback_timeouts", "feedback timeouts", "step",
        stored="ctrl_feedback_timeouts"),
@@ -178,11 +187,12 @@ def units() -> dict[str, str]:
 
 def markdown_table() -> str:
     """The ring columns as the Markdown table of docs/interfaces.md."""
-    lines = ["| ring | column | unit | entity path | meaning |", "|---|---|---|---|---|"]
+    lines = ["| ring | column | unit | series path | meaning |", "|---|---|---|---|---|"]
     for ring, sigs in (("plant", PLANT_SIGNALS), ("controller", CONTROLLER_SIGNALS)):
         for s in sigs:
             name = s.name if not s.stored else f"{s.name} (stored as {s.stored})"
-            lines.append(f"| {ring} | `{name}` | {s.unit} | {f'`{s.path}`' if s.path else 'timeline'} | {s.label} |")
+            where = f"`{s.path}`" if s.path and s.recorded else "timeline" if not s.path else "signals.parquet only"
+            lines.append(f"| {ring} | `{name}` | {s.unit} | {where} | {s.label} |")
     return "\n".join(lines) + "\n"
 
 

@@ -1,5 +1,5 @@
 """recording.rrd of a real run, read back with Rerun's own reader, equals signals.parquet:
-entity paths, every tick, the values — also when the run is stopped with Ctrl-C."""
+series paths, every tick, the values — also when the run is stopped with Ctrl-C."""
 
 from __future__ import annotations
 
@@ -16,14 +16,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from tests.conftest import REPO, run_cli
-from viz.rrd_read import latest_at, read_scalars
+from viz.rrd_read import read_scalars
 
-CHECKED = {  # signals.parquet column -> entity path
+CHECKED = {  # signals.parquet column -> series path
     "w": "/speed/true",
     "i_q": "/currents/i_q",
     "iq_ref": "/currents/iq_ref",
     "u_q": "/voltages/u_q",
-    "T_L": "/load/T_L",  # two steps in a run: thinned to a few rows
+    "T_L": "/load/T_L",
     "w_ref": "/speed/reference",
     "overruns": "/timing/misses/plant/overruns",
 }
@@ -37,17 +37,14 @@ def _check(run_dir, *, complete: bool) -> int:
         assert ent in scalars, (ent, sorted(scalars)[:20])
         ticks, vals = scalars[ent]
         want = np.asarray(sig[col], dtype=float)
-        have = np.nonzero(np.isfinite(want))[0]
-        assert np.all(np.diff(ticks) > 0)  # each tick once
-        np.testing.assert_array_equal(vals, want[ticks])  # the very same float64 values
-        # every tick reads back (latest-at) as signals.parquet: rows equal to both neighbours are
-        # left out of the recording (viz.send), the others are there
-        upto = have[have <= ticks[-1]]
+        have = np.nonzero(np.isfinite(want))[0]  # a controller column: the samples it processed
+        # one stored row for each tick of the ring, in order, the very same float64 values
+        np.testing.assert_array_equal(ticks, have[: len(ticks)])
+        np.testing.assert_array_equal(vals.view(np.uint64), want[ticks].view(np.uint64))
         if complete:
-            assert ticks[-1] == have[-1]
+            assert len(ticks) == len(have)
         else:
-            assert len(upto) >= 0.99 * len(have)  # Ctrl-C: all the viz had before the signal
-        np.testing.assert_array_equal(latest_at(ticks, vals, upto), want[upto])
+            assert len(ticks) >= 0.99 * len(have)  # Ctrl-C: all the viz had before the signal
     return n
 
 
@@ -56,8 +53,7 @@ def test_recording_equals_signals(tmp_path):
                                "--interface", "unixcan")  # fmt: skip
     assert rc == 0, out
     assert _check(run_dir, complete=True) == 5000
-    t_l_rows = len(read_scalars(run_dir / "recording.rrd")["/load/T_L"][0])
-    assert t_l_rows < 50  # thinned: its steps and the batch ends, not 5000 rows
+    assert os.path.getsize(run_dir / "recording.rrd") < 2 * os.path.getsize(run_dir / "signals.parquet")
 
 
 def test_recording_after_ctrl_c(tmp_path):

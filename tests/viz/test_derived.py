@@ -58,7 +58,8 @@ def test_two_rings_never_share_a_path_and_unknown_columns_go_to_controller() -> 
     assert by_col["gain"] == "/controller/adaptive_gain"
     assert by_col["eso_d"] == "/load/eso_raw"  # raw ESO estimate: no N·m estimate and no inertia
     converted = {s.column: s.path for s in map_columns("ctrl", synth.CTRL_COLUMNS, torque_from_eso=True)}
-    assert converted["eso_d"] == "/load/raw/eso_d"
+    assert "eso_d" not in converted  # T̂_L [N·m] (viz/derived.py) is recorded instead
+    assert not {"t_recv_us", "t_send_us"} & set(converted)  # absolute clocks: signals.parquet only
     assert ring_role("whatever", synth.CTRL_COLUMNS) == "ctrl"
     assert ring_role("whatever", synth.PLANT_COLUMNS) == "plant"
 
@@ -78,6 +79,45 @@ def test_row_derived_timing_and_torque_of_the_controller_ring() -> None:
     eso_d = rows[:, synth.CTRL_COLUMNS.index("eso_d")]
     np.testing.assert_array_equal(got["/load/eso"], -synth.J * eso_d)
     assert RowDerived("plant", synth.PLANT_COLUMNS).items == []
+
+
+def test_controller_timing_follows_a_plant_that_skipped_periods() -> None:
+    """A plant that skipped periods starts tick k later than T0 + k·Ts: the derived times and the
+    deadline misses are measured from its real tick starts, and the misses equal the run folder's
+    count (emulator.run.runfolder.controller_timing, the second implementation)."""
+    from emulator.run.runfolder import controller_timing
+
+    n = 4000
+    rows = synth.expected("ctrl", n)
+    k = np.arange(n)
+    rng = np.random.default_rng(7)
+    slip_us = 100.0 * np.cumsum(rng.random(n) < 0.01)  # a skipped period now and then
+    starts = 1e6 * rows[:, synth.CTRL_COLUMNS.index("t")] + slip_us + rng.uniform(0, 30, n)
+    recv = starts + 5.0 + k % 17
+    send = recv + np.where(k % 97 == 0, 160.0, 12.0 + k % 5)
+    rows[:, synth.CTRL_COLUMNS.index("t_recv_us")] = recv
+    rows[:, synth.CTRL_COLUMNS.index("t_send_us")] = send
+    nxt = np.append(starts[1:], starts[-1] + 100.0)
+    d = RowDerived("ctrl", synth.CTRL_COLUMNS, ts=1e-4)
+    got: dict[str, list[np.ndarray]] = {}
+    for a, b in ((0, 1500), (1500, n)):
+        for s, v in d.compute(np.ascontiguousarray(rows[a:b].T), starts[a:b], nxt[a:b]):
+            got.setdefault(s.path, []).append(v)
+    out = {p: np.concatenate(v) for p, v in got.items()}
+    np.testing.assert_allclose(out["/timing/ctrl/rx_after_tk_us"], 5.0 + k % 17, atol=1e-6)
+    sig = {"t_start_us": starts, "ctrl_t_recv_us": recv, "ctrl_t_send_us": send,
+           "ctrl_processed": np.ones(n, bool), "ctrl_exec_us": send - recv}
+    want = np.cumsum(controller_timing(sig, 1e-4)["deadline_miss"])
+    assert want[-1] > n // 97 // 2  # the case has misses to count
+    np.testing.assert_array_equal(out["/timing/misses/ctrl/deadline_misses"], want)
+
+
+def test_bus_rate_series_are_what_feed_produces() -> None:
+    rates = BusRates(synth.PLANT_COLUMNS, "plant")
+    fed = rates.feed(PLANT_ROWS[:400]) + rates.feed(PLANT_ROWS[400:800])
+    names = [s.path for s in rates.series()]
+    assert [r.path for r in fed] == names * 2
+    assert [s.label for s in rates.series()] == [r.label for r in fed[: len(names)]]
 
 
 @settings(max_examples=25, deadline=None)

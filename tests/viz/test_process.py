@@ -19,6 +19,7 @@ import synth
 from conftest import no_display_env, popen_py, run_py
 from rerun.chunk import RrdReader
 
+from viz.derived import BusRates
 from viz.entities import map_columns, ring_role
 from viz.ring import TelemetryRing
 from viz.rrd_read import blueprint_count, latest_at, read_labels, read_scalars, read_texts
@@ -28,7 +29,7 @@ REQUIRED = {
     "/speed/reference", "/speed/measured", "/speed/true", "/speed/eso", "/currents/iq_ref", "/currents/i_q",
     "/currents/i_d", "/voltages/u_d", "/voltages/u_q", "/voltages/u_mag", "/voltages/u_limit", "/load/T_L",
     "/load/eso", "/controller/e", "/controller/s", "/controller/adaptive_gain", "/controller/super_twisting/u1",
-    "/controller/mystery_gain", "/load/raw/eso_d", "/controller/saturation/sat_count",
+    "/controller/mystery_gain", "/controller/saturation/sat_count",
     "/timing/plant/lateness_us", "/timing/plant/exec_us", "/timing/misses/plant/missed_periods",
     "/timing/misses/plant/overruns", "/timing/ctrl/exec_us", "/timing/ctrl/rx_after_tk_us",
     "/timing/ctrl/send_after_tk_us", "/timing/misses/ctrl/deadline_misses", "/bus/rate/plant/rx_frames",
@@ -71,9 +72,8 @@ def _writer(name: str, kind: str, rows: int, rate: float, close: bool) -> subpro
 
 def _check_rows(rrd: Path, rings: list[tuple[str, str]], n_min: int, n_exact: int | None,
                 converted: bool = False) -> dict:
-    """Every mapped column of every ring reads back, at every tick 0..n-1 (latest-at), as the row
-    written; rows are left out only where they equal the kept row after them (viz.send thinning),
-    and the series that change every row keep every row."""
+    """Every mapped column of every ring reads back at every tick 0..n-1, one stored row per tick,
+    bit for bit the row written (viz/layout.py: one struct per ring row)."""
     scal = read_scalars(rrd)
     if len(rings) == 2:
         assert set(scal) >= REQUIRED, sorted(REQUIRED - set(scal))
@@ -81,19 +81,14 @@ def _check_rows(rrd: Path, rings: list[tuple[str, str]], n_min: int, n_exact: in
     for name, kind in rings:
         cols = synth.columns(kind)
         series = map_columns(ring_role(name, cols), cols, taken, torque_from_eso=converted)
-        n = max(int(scal[s.path][0][-1]) for s in series) + 1  # a batch's last row is always sent
+        n = max(int(scal[s.path][0][-1]) for s in series) + 1
         assert n >= n_min and (n_exact is None or n == n_exact)
         exp = synth.expected(kind, n)
         for s in series:
             ticks, vals = scal[s.path]
+            np.testing.assert_array_equal(ticks, np.arange(n), err_msg=s.path)
             want = exp[:, cols.index(s.column)]
-            assert ticks[0] == 0 and np.all(np.diff(ticks) > 0), s.path
-            np.testing.assert_array_equal(latest_at(ticks, vals, np.arange(n)), want, err_msg=s.path)
-            dropped = np.setdiff1d(np.arange(n), ticks)
-            if len(dropped):
-                np.testing.assert_array_equal(vals[np.searchsorted(ticks, dropped)], want[dropped], err_msg=s.path)
-            if np.all(want[1:] != want[:-1]):
-                assert len(ticks) == n, s.path
+            np.testing.assert_array_equal(vals.view(np.uint64), want.view(np.uint64), err_msg=s.path)
     return scal
 
 
@@ -121,10 +116,12 @@ def test_save_mode_records_every_row(new_ring_name, tmp_path: Path) -> None:
         assert rc == 0, err
         assert "Traceback" not in err and "resource_tracker" not in err, err
         assert done["stopped_by"] == "rings closed"
-        assert done["rings"][plant] == {"role": "plant", "rows": n, "lost": 0, "series": 30}
+        n_series = len(map_columns("plant", synth.PLANT_COLUMNS)) + len(BusRates(synth.PLANT_COLUMNS, "plant").series())
+        assert done["rings"][plant] == {"role": "plant", "rows": n, "lost": 0, "series": n_series,
+                                        "inexact_integers": 0}
         assert done["rings"][ctrl]["rows"] == n and done["rings"][ctrl]["lost"] == 0
         print(f"viz batches: {done['batches']}, rows/batch {done['rows_per_batch_mean']:.0f}, "
-              f"send_columns per batch {done['send_ms']}, cpu {done['cpu_s']} s")
+              f"send per batch {done['send_ms']} ms, cpu {done['cpu_s']} s")
     finally:
         for r in (rp, rc_):
             r.unlink()
@@ -138,11 +135,11 @@ def test_save_mode_records_every_row(new_ring_name, tmp_path: Path) -> None:
         return latest_at(*scal[path], k)
 
     np.testing.assert_array_equal(at_every_tick("/load/eso"), -synth.J * crow[:, synth.CTRL_COLUMNS.index("eso_d")])
-    np.testing.assert_allclose(at_every_tick("/timing/ctrl/rx_after_tk_us"), 5.0 + k % 17, atol=1e-6)
+    # measured from the plant's tick starts (its ring's t_start_us = 1e6·t + 3 + k % 13)
+    np.testing.assert_allclose(at_every_tick("/timing/ctrl/rx_after_tk_us"), 5.0 + k % 17 - 3.0 - k % 13, atol=1e-6)
     np.testing.assert_array_equal(at_every_tick("/timing/misses/ctrl/deadline_misses"), np.cumsum(k % 251 == 0))
-    assert len(scal["/timing/misses/ctrl/deadline_misses"][0]) < n // 50  # a counter: thinned to its steps
-    assert done["scalar_rows"]["sent"] < done["scalar_rows"]["read"]
     assert all(len(scal[p][0]) == n for p in ("/load/eso", "/timing/ctrl/send_after_tk_us"))
+    assert "/timing/plant/clock/t_start_us" not in scal and "/load/raw/eso_d" not in scal  # parquet only
     # sim_time is the duration timeline from t (ns).
     st_ticks, _ = read_scalars(rrd, timeline="sim_time")["/speed/measured"]
     np.testing.assert_array_equal(st_ticks, np.rint(np.arange(n) * synth.TS * 1e9).astype(np.int64))
