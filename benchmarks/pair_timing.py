@@ -15,7 +15,10 @@ They differ because this VM's two vCPUs are coupled: the hypervisor preempts one
 guest meanwhile). The duty floor is the machine as the pair sees it; the idle floor is the
 bare minimum. Rates are pooled over the blocks and also given as medians of blocks and floors.
 The plant's CPU is isolated (kernel threads and IRQs moved off it, emulator.runtime.isolation) for the
-whole benchmark, floors included, and put back at the end.
+whole benchmark, floors included, and put back at the end; so are the kernel knobs the run holds
+(emulator.runtime.knobs: guest halt-polling, and the RT throttling lifted when the plant spins its
+whole period, ``realtime.plant_shape: spin``, the default). The plant's duty replayed on its CPU
+is then a spin through every period.
 
 Goal: late commands and overruns each ≤ 2.5× the floor over 60 s with the Rerun recording on.
 """
@@ -28,9 +31,9 @@ import numpy as np
 from _pair import floor, loaded_floor, ratio, timed_run
 
 from emulator.run.scenario import RealtimeConfig
+from emulator.runtime import knobs
 from emulator.runtime.isolation import isolate_cpu, restore
 from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
-from emulator.runtime.serve import POLL_GUARD_NS
 
 FLOOR_KINDS = ("idle", "duty", "hog")
 FLOOR_TEXT = {
@@ -64,9 +67,19 @@ def main() -> None:
     iso = None
     if two and args.isolate != "none":
         iso = isolate_cpu(plant_cpu, [c for c in cpus if c != plant_cpu], move_irqs=args.isolate == "all")
+    holds: list[knobs.Hold] = []
+    shape = sets.get("realtime.plant_shape", RealtimeConfig().plant_shape)
+    halt_poll_us = float(sets.get("realtime.halt_poll_us", RealtimeConfig().halt_poll_us))
+    if two and halt_poll_us > 0:
+        holds.append(knobs.hold(knobs.HALT_POLL, round(halt_poll_us * 1000)))
+    if two and shape == "spin":
+        holds.append(knobs.hold(knobs.RT_RUNTIME, knobs.UNTHROTTLED))
+        if not holds[-1].in_force:
+            shape = "sleep"  # as the run itself falls back
     # the duty each node puts on its CPU: [us before the period boundary, us busy after it]
-    spin_us = float(sets.get("realtime.spin_us", RealtimeConfig().spin_us))
-    duty = {ctrl_cpu: [POLL_GUARD_NS / 1000, 50.0], plant_cpu: [spin_us, 25.0]}
+    spin_us = 100.0 if shape == "spin" else float(sets.get("realtime.spin_us", RealtimeConfig().spin_us))
+    poll_us = float(sets.get("realtime.controller_poll_us", RealtimeConfig().controller_poll_us))
+    duty = {ctrl_cpu: [min(poll_us, 100.0), 50.0], plant_cpu: [spin_us, 25.0]}
     floors: dict[str, dict[int, list[float]]] = {k: {c: [] for c in cpus} for k in FLOOR_KINDS}
     blocks = []
 
@@ -91,12 +104,16 @@ def main() -> None:
     finally:
         if iso is not None:
             restore(iso)
+        for h in holds:
+            knobs.release(h)
     n = sum(b["ticks"] for b in blocks)
     pooled = {key: sum(b[key] * b["ticks"] for b in blocks) / n for key in ("late_rate", "overrun_rate", "skipped_rate")}
     median = {key: float(np.median([b[key] for b in blocks])) for key in pooled}
     b0 = blocks[0]["bus"]
     print(f"transport: {b0.get('interface')} / {b0.get('channel')} (chosen by: {b0.get('source')})")
     print(f"placement: plant on CPU {plant_cpu}, controller on CPU {ctrl_cpu}, viz {args.viz} on the other CPUs")
+    print(f"plant shape: {shape}; kernel knobs held: " + ("; ".join(
+        f"{h.knob.path.name} {h.old} -> {h.value} ({'in force' if h.in_force else h.reason})" for h in holds) or "none"))
     if iso is not None:
         r = iso.report()
         print(f"isolation of CPU {plant_cpu} over the whole benchmark: {r['n_kernel_threads_moved']} kernel threads "

@@ -6,7 +6,7 @@
     pmsm-hil view RUN_DIR         open the run's recording.rrd in the Rerun viewer
     pmsm-hil complexity           measured cost of each controller beside the paper's table
     pmsm-hil check SCENARIO       validate a scenario file and print it resolved, gains with units
-    pmsm-hil doctor               undo what a killed run left (CPU isolation, shared memory)
+    pmsm-hil doctor               undo what a killed run left (CPU isolation, kernel knobs, shared memory)
     pmsm-hil bench [--gains …] [--scenarios …] [--controllers …] [--realtime] [--workers N] [--out DIR]
                                   the paper's benchmark: every controller × gain set × scenario, a report
     pmsm-hil tune CONTROLLER [--trials N] [--seed S] [--sampler …] [--start …] [--cost …] [--workers N |
@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     tm.add_argument("--out", type=Path, default=None, help="report folder (default runs/timing-<time>)")
     tm.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    sub.add_parser("doctor", help="find and undo what a killed run left: CPU isolation, shared memory")
+    sub.add_parser("doctor", help="find and undo what a killed run left: CPU isolation, kernel knobs, shared memory")
 
     ck = sub.add_parser("check", help="validate a scenario and print it fully resolved")
     ck.add_argument("scenario")
@@ -462,7 +462,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     for line in done:
         print(line)
     if not done:
-        print("nothing left by a killed run (no CPU isolation left moved, no stale shared memory or sockets)")
+        print("nothing left by a killed run (no CPU isolation left moved, no kernel knob held, no stale shared memory or sockets)")
     return 0
 
 

@@ -91,8 +91,8 @@ def rt_throttling() -> Finding:
         return Finding("RT throttling", "sched_rt_runtime_us = 0: no SCHED_FIFO time at all", "bad",
                        "echo 950000 > /proc/sys/kernel/sched_rt_runtime_us")  # fmt: skip
     return Finding("RT throttling", f"{runtime} µs per {period} µs", "warn",
-                   "a loop that spins beside other FIFO work is throttled: echo -1 > /proc/sys/kernel/sched_rt_runtime_us "
-                   "for the run (and back after)")  # fmt: skip
+                   "a loop that spins beside other FIFO work is throttled: a real-time run with the spinning plant "
+                   "sets -1 for its length and puts it back (root); by hand: echo -1 > /proc/sys/kernel/sched_rt_runtime_us")  # fmt: skip
 
 
 def cpu_frequency() -> list[Finding]:
@@ -119,6 +119,15 @@ def cpu_frequency() -> list[Finding]:
                            "or boot with idle=poll / processor.max_cstate=1"))  # fmt: skip
     else:
         out.append(Finding("CPU idle states", f"driver {driver}; none deeper than 10 µs enabled", "ok"))
+    poll_ns = _read("/sys/module/haltpoll/parameters/guest_halt_poll_ns")
+    if poll_ns is not None:  # a KVM guest's cpuidle-haltpoll: an idle vCPU polls this long before it halts
+        if int(poll_ns) < 100_000:
+            out.append(Finding("guest halt-polling", f"guest_halt_poll_ns = {poll_ns}: an idle vCPU halts at once and "
+                               "the hypervisor may give its core away", "warn",
+                               "a real-time run holds it at realtime.halt_poll_us (200 µs) and puts it back; by hand: "
+                               "echo 200000 > /sys/module/haltpoll/parameters/guest_halt_poll_ns"))  # fmt: skip
+        else:
+            out.append(Finding("guest halt-polling", f"guest_halt_poll_ns = {poll_ns}", "ok"))
     return out
 
 

@@ -153,8 +153,9 @@ def _timing(sig: dict[str, np.ndarray], sc: Scenario, n: int, lockstep: bool, re
     for who, rep in (("plant", pr), ("controller", cr)):
         if rep.get("startup") and who in timing:
             timing[who]["startup_frames"] = rep["startup"]  # ready heartbeats, frames before T0
-    if "isolation" in reports:
-        timing["isolation"] = reports["isolation"]
+    for key in ("isolation", "kernel_knobs", "plant_shape"):
+        if key in reports:
+            timing[key] = reports[key]
     return timing
 
 

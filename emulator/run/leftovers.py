@@ -1,10 +1,12 @@
 """What a killed run leaves behind, found and undone: by the next run and by ``pmsm-hil doctor``.
 
 A run whose host was SIGKILLed cannot clean up after itself. Its nodes die with it
-(emulator/runtime/lifeline.py), but three things outlive them:
+(emulator/runtime/lifeline.py), but these outlive them:
 
 * the CPU isolation (kernel threads, IRQs and the workqueue mask moved off the plant's CPU):
   recorded in a state file while in force, restored from it (emulator/runtime/isolation.py);
+* the kernel knobs held for the run (RT throttling lifted, guest halt-polling): recorded the
+  same way, put back once no live run holds them (emulator/runtime/knobs.py);
 * its shared-memory segments and recording spool in /dev/shm, named ``pmsmhil-<host pid>-…``:
   removed once that pid is gone;
 * the unixcan sockets of its SIGKILLed nodes (and their channel folders): unlinked once nobody
@@ -20,6 +22,7 @@ from pathlib import Path
 
 from canbus.unixcan import default_root
 from canbus.unixcan.peers import remove_stale_channels
+from emulator.runtime import knobs
 from emulator.runtime.isolation import restore_leftovers
 from emulator.runtime.lifeline import process_alive
 
@@ -52,6 +55,9 @@ def clean_leftovers() -> list[str]:
         done.append(f"restored the isolation of CPU {iso.cpu} left by run process {iso.owner}: "
                     f"{len(iso.threads)} kernel threads, {len(iso.irqs)} IRQs"
                     f"{', the workqueue mask' if iso.workqueue_mask else ''}")  # fmt: skip
+    for h in knobs.release_leftovers():
+        done.append(f"dropped the hold of run process {h.owner} on {h.knob.path} "
+                    f"({h.old} goes back once no run holds it)")
     for p in stale_segments():
         try:
             size = p.stat().st_size

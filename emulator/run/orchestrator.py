@@ -35,6 +35,7 @@ from emulator.run.leftovers import clean_leftovers
 from emulator.run.node_process import node_spec_json
 from emulator.run.runfolder import OutputError, discard_run_dir, make_run_dir, write_scenario
 from emulator.run.scenario import Scenario
+from emulator.runtime import knobs
 from emulator.runtime.isolation import Isolation, isolate_cpu, restore
 from emulator.runtime.lifeline import STOP_SIGNALS, die_with_parent
 from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
@@ -236,6 +237,7 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
     # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
     others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
     isolation: Isolation | None = None
+    holds: list[knobs.Hold] = []
     spool: Path | None = None
 
     def isolate() -> None:
@@ -257,7 +259,8 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
             else:
                 run_key = new_run_key()  # RunControl is accepted only from this host (canbus/auth.py)
                 host = Host(interface, channel, run_key)
-                _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, procs, run_key)
+                holds, plant_spin_us, reports["plant_shape"] = _plant_shape(sc, rt_cpu, others)
+                _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, procs, run_key, plant_spin_us)
                 status, message = _supervise(sc, procs, host, shared, intr, opts, viz_log=run_dir / "viz.log"
                                              if "viz" in procs else None, on_ready=isolate)  # fmt: skip
             shared.plant_ring.close_writer()  # for a killed writer; harmless after a clean close
@@ -294,6 +297,10 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
         if isolation is not None:  # after the children: nothing of the run is left on the plant's CPU
             restore(isolation)
             reports["isolation"] = isolation.report()
+        for h in holds:
+            knobs.release(h)
+        if holds:
+            reports["kernel_knobs"] = {h.knob.name: h.report() for h in holds}
         not_moved = []
         if spool is not None and spool.exists():  # the move failed (a full disk): /dev/shm keeps nothing
             spool.unlink()
@@ -334,16 +341,42 @@ def _spawn_viz(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, o
     )
 
 
+def _plant_shape(sc: Scenario, rt_cpu: int | None, others: list[int]) -> tuple[list[knobs.Hold], float, dict[str, Any]]:
+    """The plant's loop shape for this run: (the kernel knobs held for it, its busy-wait before
+    each deadline [µs], the report). ``spin`` busy-waits the whole period; it needs a CPU of its
+    own, SCHED_FIFO and the RT throttling lifted, else the plant sleeps until ``spin_us`` before each
+    deadline. Guest halt-polling is held at ``halt_poll_us`` where the kernel has it (the
+    controller, which sleeps between samples, then wakes on a running vCPU); emulator/runtime/knobs.py."""
+    rt = sc.realtime
+    holds: list[knobs.Hold] = []
+    if rt.halt_poll_us > 0 and rt_cpu is not None and others:
+        holds.append(knobs.hold(knobs.HALT_POLL, round(rt.halt_poll_us * 1000)))
+    sleep = {"asked": rt.plant_shape, "shape": "sleep", "spin_us": rt.spin_us}
+    if rt.plant_shape != "spin":
+        return holds, rt.spin_us, sleep
+    if rt_cpu is None or not others or not rt.sched_fifo:
+        why = "no CPU of its own" if rt_cpu is None or not others else "realtime.sched_fifo is off"
+        return holds, rt.spin_us, {**sleep, "why": why}
+    throttle = knobs.hold(knobs.RT_RUNTIME, knobs.UNTHROTTLED)
+    holds.append(throttle)
+    if throttle.in_force:
+        period_us = sc.control_period * 1e6
+        return holds, period_us, {"asked": "spin", "shape": "spin", "spin_us": period_us}
+    return holds, rt.spin_us, {**sleep, "why": f"RT throttling stays on: {throttle.reason}"}
+
+
 def _spawn_pair(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, interface: str,
-                channel: str | None, rt_cpu: int | None, procs: dict[str, subprocess.Popen], run_key: str) -> None:  # fmt: skip
-    """The controller (or the scripted source), then the plant, each with its spec."""
+                channel: str | None, rt_cpu: int | None, procs: dict[str, subprocess.Popen], run_key: str,
+                plant_spin_us: float) -> None:  # fmt: skip
+    """The controller (or the scripted source), then the plant (busy-waiting `plant_spin_us` [µs]
+    before each deadline), each with its spec."""
     rt = sc.realtime
     common = {"interface": interface, "channel": channel, "start": shared.start.shm.name, "run_key": run_key,
               "sched_fifo": rt.sched_fifo, "rehearse": rt.rehearse, "spin_us": rt.spin_us}  # fmt: skip
     ctrl_io = NodeSpec(role="controller", ring=shared.ctrl_ring.name, report=str(run_dir / ".ctrl.json"),
-                       cpu=pick_ctrl_cpu(rt_cpu), **common)  # fmt: skip
+                       cpu=pick_ctrl_cpu(rt_cpu), **{**common, "spin_us": rt.controller_poll_us})  # fmt: skip
     plant_io = NodeSpec(role="plant", ring=shared.plant_ring.name, report=str(run_dir / ".plant.json"),
-                        cpu=rt_cpu, trace=shared.trace.shm.name, **common)  # fmt: skip
+                        cpu=rt_cpu, trace=shared.trace.shm.name, **{**common, "spin_us": plant_spin_us})  # fmt: skip
     if opts.controller == "scripted":
         from emulator.nodes.scripted import ScriptedConfig
 
@@ -357,7 +390,7 @@ def _spawn_pair(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, 
     procs["plant"] = _spawn("plant", plant_spec, run_dir / "plant.log")
 
 
-RECORDING_BYTES_PER_TICK = 1400  # [B] upper bound: ~1280 B per tick if every series changed every tick (128 MB per 10 s before thinning); ~940 B thinned (viz.send)
+RECORDING_BYTES_PER_TICK = 600  # [B] upper bound: one struct row per ring per tick before LZ4 (~520 B); ~190 B stored (viz/layout.py)
 SPOOL_DIR = Path("/dev/shm")
 SPOOL_SHARE = 0.25  # spool only if the whole recording fits in this share of the tmpfs's free space
 

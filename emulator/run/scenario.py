@@ -212,7 +212,10 @@ class BusConfig(_Strict):
 class RealtimeConfig(_Strict):
     cpu: Annotated[int, Field(ge=-1, le=1023)] = -1  # CPU for plant + controller; -1 = last CPU
     sched_fifo: bool = True  # request SCHED_FIFO (granted only with privileges)
-    spin_us: Annotated[float, Field(ge=0, le=1000)] = 25.0  # busy-wait the last stretch before a deadline
+    plant_shape: Literal["spin", "sleep"] = "spin"  # spin: the plant busy-waits its whole period (RT throttling lifted for the run; root); sleep: it sleeps until spin_us before each deadline
+    spin_us: Annotated[float, Field(ge=0, le=1000)] = 25.0  # the sleep shape's busy-wait before a deadline
+    halt_poll_us: Annotated[float, Field(ge=0, le=10000)] = 200.0  # guest halt-polling held for the run where the kernel has it (0: left alone; root; put back after)
+    controller_poll_us: Annotated[float, Field(ge=0, le=1000)] = 8.0  # the controller wakes this long before each sample is due and polls (≥ the period: it polls all the time)
     ready_timeout_s: Annotated[float, Field(gt=0, le=3600)] = 120.0  # start-up limit (imports, numba compile)
     rehearse: bool = True  # both nodes step a scratch copy of their per-sample code in the ~50 ms before T0 (warm sample 0)
     isolate: bool = True  # move movable kernel threads and IRQs off the plant's CPU for the run (root; restored after)

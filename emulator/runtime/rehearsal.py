@@ -100,7 +100,7 @@ class Rehearsal:
                 peer.send(msg)
             counts["samples"] += 1
 
-        serve(node, t0, feedback_timeout_s=0.002, until_ns=until_ns, feed=feed)
+        serve(node, t0, feedback_timeout_s=0.002, until_ns=until_ns, feed=feed, guard_ns=int(spin_us * 1000))
         while (msg := peer.recv(0.0)) is not None:  # the answer to the last sample fed
             counts["answered"] += msg.arbitration_id != status_id
         return counts

@@ -61,7 +61,7 @@ class NodeSpec:
     cpu: int | None = None  # CPU to pin to (None: leave the affinity alone)
     sched_fifo: bool = True  # ask for SCHED_FIFO 80
     rehearse: bool = True  # rehearse before T0 (emulator/runtime/rehearsal.py)
-    spin_us: float = 25.0  # a paced node busy-waits this last stretch before each tick
+    spin_us: float = 25.0  # a paced node busy-waits this last stretch before each tick; a served one polls it before each sample
     trace: str | None = None  # shared-memory name of the bus trace this node keeps (the plant's)
     run_key: str | None = None  # hex key of the run's RunControl MACs (canbus/auth.py); None: accept any
 
@@ -144,7 +144,7 @@ def _run(node: Node, spec: NodeSpec, t0: int) -> str:
             return "completed"
         return "interrupted" if signalled() else "stopped"
     timeout = max(10 * node.Ts, FEEDBACK_TIMEOUT_MIN_S)
-    return serve(node, t0, feedback_timeout_s=timeout, stop=signalled)
+    return serve(node, t0, feedback_timeout_s=timeout, stop=signalled, guard_ns=int(spec.spin_us * 1000))
 
 
 def await_start(node: Node, start: StartTime, trace: FrameLog | None) -> tuple[int, dict[str, Any]]:

@@ -38,11 +38,14 @@ def serve(
     stop: Callable[[], bool] | None = None,
     until_ns: int | None = None,
     feed: Callable[[int], None] | None = None,
+    guard_ns: int = POLL_GUARD_NS,
 ) -> str:
     """Receive and answer until stopped; returns why it ended.
 
     "stopped": the host's RunControl Stop; "interrupted": ``stop()`` (a signal); "host lost": no
     frame for ``host_lost_s`` and the parent process (the host) is gone; "rehearsed": ``until_ns``.
+    ``guard_ns``: wake this long before a sample is due and poll; a whole period or more: poll
+    all the time (the node never sleeps while samples come).
     """
     recv = node.bus.recv
     on_frame = node.on_frame
@@ -83,12 +86,12 @@ def serve(
             if (why := ended()) is not None:
                 return why
             continue
-        nxt = max(served + 1, (now + POLL_GUARD_NS - t0_ns) // period)
+        nxt = max(served + 1, (now + guard_ns - t0_ns) // period)
         due = t0_ns + nxt * period
         if until_ns is not None and due + period >= until_ns:
             return "rehearsed"
-        if due - now > POLL_GUARD_NS:
-            sleep((due - now - POLL_GUARD_NS) * 1e-9)
+        if due - now > guard_ns:
+            sleep((due - now - guard_ns) * 1e-9)
         elif feed is not None:
             if now >= due and fed < nxt:  # the scratch plant publishes sample k at this boundary
                 fed = nxt

@@ -3,10 +3,15 @@
 Four stages, each with a progress bar and a one-line verdict against a stated limit:
 
 1. **machine** — what the kernel and the machine say (emulator/analysis/machine_check.py);
-2. **floor** — a cyclictest-like pinned loop on each CPU, in two shapes (``spin``: busy-wait
-   throughout, SCHED_OTHER, the project's floor; ``sleep``: sleep, then spin the last 25 µs at
-   SCHED_FIFO 80, the plant's shape), with the other CPUs idle and with a controller-shaped duty
-   on them (emulator/analysis/floor.py);
+2. **floor** — a cyclictest-like pinned loop on each CPU (emulator/analysis/floor.py), as the
+   bare ``spin`` (busy-wait throughout at SCHED_OTHER, the project's floor) and in the shape of the
+   pair node that runs there: ``plant`` (busy-wait through every period at SCHED_FIFO 80) on the
+   plant's CPU, ``controller`` (sleep until ``realtime.controller_poll_us`` before each boundary,
+   then poll, SCHED_FIFO 80) on the others; with the other CPUs idle and with the other node's
+   duty on them (``duty``: the plant's spin beside the controller's CPU, the controller's
+   wake-poll-work beside the plant's). The kernel knobs the pair holds (emulator/runtime/knobs.py:
+   RT throttling lifted, guest halt-polling) are held for this stage and the pair's, so the floors
+   are the machine the pair runs on;
 3. **bus** — a two-process ping-pong on the chosen python-can channel at the loop's rate and at
    full rate (emulator/analysis/bus_timing.py);
 4. **pair** (``--pair SCENARIO``) — the real pair for the same time, its late-command and overrun
@@ -26,12 +31,13 @@ from typing import Any
 
 SCHEMA = "pmsm-hil/timing-check/1"
 FIFO_PRIORITY = 80  # the plant's own priority
-DUTY = (8.0, 45.0)  # the controller-shaped duty [µs before each boundary, µs busy after it]
+DUTY = (8.0, 45.0)  # the controller's duty [µs before each boundary, µs busy after it]
 #: the stated limits of each stage
 FLOOR_LIMIT_PCT = 1.0  # a CPU whose bare loop misses more than this, beside the duty, cannot hold 100 µs
 BUS_LOST_LIMIT_PCT = 0.1  # pings never answered at the loop's rate
 BUS_LATE_LIMIT_PCT = 1.0  # answers later than one period at the loop's rate
 PAIR_RATIO_LIMIT = 2.5  # the pair's overruns / late commands against the floor of its CPU (spin beside the duty)
+HALT_POLL_US = 200.0  # realtime.halt_poll_us's default, held for the floors as the pair holds it
 
 
 class TimingCheckError(Exception):
@@ -97,10 +103,40 @@ def stage_machine(opts: TimingOptions) -> dict[str, Any]:
     return {"ok": fit, "verdict": line, "findings": as_json(findings)}
 
 
+def node_cpus(cpus: list[int]) -> tuple[int, int | None]:
+    """(the plant's CPU, the controller's) among `cpus`, as the pair places them (the last for the
+    plant; None for the controller's when there is only one CPU)."""
+    plant = cpus[-1]
+    return plant, (cpus[0] if len(cpus) > 1 else None)
+
+
+def _shape_of(cpu: int, cpus: list[int]) -> tuple[str, dict[str, Any]]:
+    """The pair node's loop on `cpu`, and its floor.py shape arguments."""
+    plant, _ = node_cpus(cpus)
+    if cpu == plant and len(cpus) > 1:
+        return "plant", {"shape": "spin", "fifo_priority": FIFO_PRIORITY}
+    return "controller", {"shape": "sleep", "spin_us": DUTY[0], "fifo_priority": FIFO_PRIORITY}
+
+
+def _duty_beside(cpu: int, cpus: list[int], period_us: float) -> tuple[float, float]:
+    """What the pair's other node puts on the CPUs beside `cpu` [µs before each boundary, µs after]."""
+    plant, _ = node_cpus(cpus)
+    return DUTY if cpu == plant else (period_us, 0.0)  # beside the plant: the controller; else the plant's spin
+
+
 def _floor_cases(cpus: list[int]) -> list[tuple[int, str, str]]:
-    """(cpu, shape, load) of every floor measurement."""
+    """(cpu, loop, load) of every floor measurement."""
     loads = ["idle", "duty"] if len(cpus) > 1 else ["idle"]
-    return [(c, shape, load) for c in cpus for load in loads for shape in ("spin", "sleep")]
+    return [(c, loop, load) for c in cpus for load in loads for loop in ("spin", _shape_of(c, cpus)[0])]
+
+
+def _hold_knobs(cpus: list[int]) -> list[Any]:
+    """Hold the kernel knobs the pair holds (two CPUs and root; else nothing changes)."""
+    from emulator.runtime import knobs
+
+    if len(cpus) < 2:
+        return []
+    return [knobs.hold(knobs.HALT_POLL, round(HALT_POLL_US * 1000)), knobs.hold(knobs.RT_RUNTIME, knobs.UNTHROTTLED)]
 
 
 def stage_floor(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
@@ -108,20 +144,22 @@ def stage_floor(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
 
     rows = []
     with _bar(len(_floor_cases(cpus)), "floor", opts.progress) as bar:
-        for cpu, shape, load in _floor_cases(cpus):
-            duties = [start_duty_subprocess(o, opts.seconds + 10, opts.period_us, *DUTY) for o in cpus if o != cpu] \
-                if load == "duty" else []  # fmt: skip
+        for cpu, loop, load in _floor_cases(cpus):
+            before, after = _duty_beside(cpu, cpus, opts.period_us)
+            duties = [start_duty_subprocess(o, opts.seconds + 10, opts.period_us, before, after)
+                      for o in cpus if o != cpu] if load == "duty" else []  # fmt: skip
             try:
                 time.sleep(0.2 if duties else 0.0)
-                # the spin loop at SCHED_OTHER: at SCHED_FIFO it would measure RT throttling (the machine
-                # check names it), not the machine; the sleep loop at the plant's own SCHED_FIFO priority
-                fifo = FIFO_PRIORITY if shape == "sleep" else None
-                res = run_floor_in_subprocess(opts.seconds, cpu, opts.period_us, shape=shape, fifo_priority=fifo)
+                # the bare spin at SCHED_OTHER: at SCHED_FIFO it would measure RT throttling where it is on
+                # (the machine check names it), not the machine
+                shape = {"shape": "spin"} if loop == "spin" else _shape_of(cpu, cpus)[1]
+                res = run_floor_in_subprocess(opts.seconds, cpu, opts.period_us, **shape)
             finally:
                 for d in duties:
                     d.terminate()
                     d.wait()
-            rows.append({"cpu": cpu, "shape": shape, "load": load, **res})
+            rows.append({**res, "loop_shape": res.get("shape"), "cpu": cpu, "shape": loop, "load": load,
+                         "beside_us": [before, after] if duties else None})  # fmt: skip
             bar.update()
     judged = [r for r in rows if r["shape"] == "spin" and r["load"] == ("duty" if len(cpus) > 1 else "idle")]
     worst = max(judged, key=lambda r: r["miss_rate_pct"])
@@ -196,9 +234,10 @@ def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
     ctrl_cpu = (t.get("controller", {}).get("sched") or {}).get("cpu_affinity", [None])[0]
     overrun = (t.get("plant", {}).get("overruns_total") or 0) / ticks
     late = t.get("late_command_rate") or 0.0
-    from emulator.timing.report import spin_floor
+    from emulator.timing.report import floor_of
 
-    f_plant, f_ctrl = spin_floor(floor, plant_cpu), spin_floor(floor, ctrl_cpu)
+    f_plant, f_ctrl = floor_of(floor, plant_cpu), floor_of(floor, ctrl_cpu)
+    s_plant, s_ctrl = floor_of(floor, plant_cpu, "plant"), floor_of(floor, ctrl_cpu, "controller")
 
     def ratio(x: float, f: float | None) -> float | None:
         if f is None:
@@ -207,6 +246,7 @@ def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
 
     r_over, r_late = ratio(overrun, f_plant), ratio(late, f_ctrl)
     ok = all(r is None or r <= PAIR_RATIO_LIMIT for r in (r_over, r_late))
+    shape = t.get("plant_shape") or {}
 
     def shown(r: float | None) -> str:
         return "–" if r is None else f"{r:.2f}×"
@@ -216,7 +256,9 @@ def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
             f"({shown(r_late)} the spin floor of CPU {ctrl_cpu}); run {res.run_dir.name}: {res.message}")  # fmt: skip
     return {"ok": ok, "verdict": line, "run_dir": str(res.run_dir), "status": res.message, "ticks": ticks,
             "plant_cpu": plant_cpu, "controller_cpu": ctrl_cpu, "overrun_rate": overrun, "late_command_rate": late,
-            "overrun_floor_ratio": r_over, "late_floor_ratio": r_late, "limit_ratio": PAIR_RATIO_LIMIT}  # fmt: skip
+            "overrun_floor_ratio": r_over, "late_floor_ratio": r_late, "limit_ratio": PAIR_RATIO_LIMIT,
+            "plant_shape": shape.get("shape"), "overrun_own_shape_ratio": ratio(overrun, s_plant),
+            "late_own_shape_ratio": ratio(late, s_ctrl), "kernel_knobs": t.get("kernel_knobs")}  # fmt: skip
 
 
 def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
@@ -233,8 +275,14 @@ def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
         plan.append(("pair", lambda: stage_pair(opts, stages["floor"])))
     data = {"schema": SCHEMA, "command": opts.command, "started": started, "seconds": opts.seconds,
             "period_us": opts.period_us, "cpus": cpus, "stages": stages}  # fmt: skip
+    from emulator.runtime import knobs
+
+    holds: list[knobs.Hold] = []
     try:
         for name, stage in plan:
+            if name == "floor":
+                holds = _hold_knobs(cpus)
+                data["kernel_knobs"] = {h.knob.name: h.report() for h in holds}
             stages[name] = stage()
             print(f"{name}: {stages[name]['verdict']}")
     except BaseException as exc:  # a stage that fails or is interrupted: what was measured is still written
@@ -243,6 +291,11 @@ def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
         if stages:
             write_outputs(opts.out, data)
         raise
+    finally:
+        for h in holds:
+            knobs.release(h)
+        if holds:
+            data["kernel_knobs"] = {h.knob.name: h.report() for h in holds}
     data["ok"] = all(s["ok"] for s in stages.values())
     write_outputs(opts.out, data)
     return (0 if data["ok"] else 1), data

@@ -95,10 +95,12 @@ def markdown(data: dict[str, Any], pngs: list[Path]) -> str:
     md += ["", "## 2. Floor", "",
            f"A pinned loop on absolute {data['period_us']:g} µs deadlines: `spin` busy-waits throughout at SCHED_OTHER "
            "(the project's floor: at SCHED_FIFO a spin is throttled by the kernel's RT limit where one is set), "
-           "`sleep` sleeps until 25 µs before each deadline and spins the rest at SCHED_FIFO 80 (the plant's "
-           f"shape). `duty`: the other CPUs run a controller-shaped duty (awake {st['floor']['duty_us'][0]:g} µs before "
-           f"each boundary, busy {st['floor']['duty_us'][1]:g} µs after it). A period is missed when the loop is already "
-           "past the next deadline.", "",
+           "`plant` busy-waits through every period at SCHED_FIFO 80 (the plant's loop), `controller` sleeps "
+           f"until {st['floor']['duty_us'][0]:g} µs before each boundary and polls at SCHED_FIFO 80 (the controller's). "
+           "`duty`: the other CPUs run the other node's duty (beside the plant's CPU the controller's: awake "
+           f"{st['floor']['duty_us'][0]:g} µs before each boundary, busy {st['floor']['duty_us'][1]:g} µs after it; "
+           "beside the others the plant's spin). A period is missed when the loop is already past the next deadline. "
+           + _knobs_line(data), "",
            "| CPU | loop | others | missed | p50 µs | p99 µs | p99.9 µs | max µs | longest loss (periods) | policy |",
            "|---:|---|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
     for r in st["floor"]["runs"]:
@@ -122,21 +124,36 @@ def markdown(data: dict[str, Any], pngs: list[Path]) -> str:
     if "pair" in st:
         p = st["pair"]
         md += ["", "## 4. The pair", "", f"`{p['run_dir']}`: {p['status']}.", "",
-               "| figure | rate | floor of its CPU (spin beside the duty) | ratio | limit |", "|---|---:|---:|---:|---:|",
+               f"The plant's loop: {p.get('plant_shape') or '–'}.", "",
+               "| figure | rate | floor of its CPU (spin beside the duty) | ratio | limit | its own loop's floor | ratio |",
+               "|---|---:|---:|---:|---:|---:|---:|",
                f"| plant overruns (CPU {p['plant_cpu']}) | {_pct(p['overrun_rate'])} | "
-               f"{_pct(spin_floor(st['floor'], p['plant_cpu']))} | {_ratio(p['overrun_floor_ratio'])} | {p['limit_ratio']:g}× |",
+               f"{_pct(floor_of(st['floor'], p['plant_cpu']))} | {_ratio(p['overrun_floor_ratio'])} | {p['limit_ratio']:g}× | "
+               f"{_pct(floor_of(st['floor'], p['plant_cpu'], 'plant'))} | {_ratio(p.get('overrun_own_shape_ratio'))} |",
                f"| late commands (CPU {p['controller_cpu']}) | {_pct(p['late_command_rate'])} | "
-               f"{_pct(spin_floor(st['floor'], p['controller_cpu']))} | {_ratio(p['late_floor_ratio'])} | {p['limit_ratio']:g}× |"]  # fmt: skip
+               f"{_pct(floor_of(st['floor'], p['controller_cpu']))} | {_ratio(p['late_floor_ratio'])} | {p['limit_ratio']:g}× | "
+               f"{_pct(floor_of(st['floor'], p['controller_cpu'], 'controller'))} | {_ratio(p.get('late_own_shape_ratio'))} |"]  # fmt: skip
     md += ["", "## Histograms", ""] + [f"![{p.stem}]({p.name})" for p in pngs] + [""]
     return "\n".join(md)
 
 
-def spin_floor(floor: dict[str, Any], cpu: Any) -> float | None:
-    """The miss rate of the spin loop beside the duty on ``cpu`` (the floor a pair's rate is judged against)."""
+def floor_of(floor: dict[str, Any], cpu: Any, shape: str = "spin") -> float | None:
+    """The miss rate of loop `shape` beside the duty on ``cpu``; the bare spin's is the floor a
+    pair's rate is judged against, the node's own shape shows what that loop alone can hold."""
     for r in floor.get("runs", []):
-        if r["cpu"] == cpu and r["shape"] == "spin" and r["load"] == "duty":
+        if r["cpu"] == cpu and r["shape"] == shape and r["load"] == "duty":
             return r["miss_rate"]
     return None
+
+
+def _knobs_line(data: dict[str, Any]) -> str:
+    """What the kernel knobs were during the floors and the pair."""
+    held = data.get("kernel_knobs") or {}
+    if not held:
+        return "No kernel knob was held (one CPU)."
+    parts = [f"`{Path(k['file']).name}` {k['before']} → {k['set_to']}" + ("" if k["in_force"] else f" not set: {k['reason']}")
+             for k in held.values()]  # fmt: skip
+    return "Held for the floors and the pair, as a run holds them, and put back after: " + "; ".join(parts) + "."
 
 
 def _ratio(x: Any) -> str:

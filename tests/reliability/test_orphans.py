@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from emulator.runtime import isolation as iso_mod
+from emulator.runtime import knobs
 from tests.pair.test_pair import REPO, _child_pids, _start, _wait_running, channel
 from tests.plant.test_isolation import CPUS, _same_where_both_exist, _snapshot
 
@@ -78,13 +79,22 @@ def test_the_nodes_and_the_viz_die_with_their_host(tmp_path, how):
 
 @needs_root_and_two_cpus
 def test_isolation_left_by_a_killed_host_is_restored_by_the_doctor(tmp_path, kthreadd_on_every_cpu):
+    """The isolation and the kernel knobs (the plant spins: RT throttling lifted; halt-polling where
+    the kernel has it) that a SIGKILLed host leaves are put back by the doctor."""
     before = _snapshot()
+    knob_files = [k.path for k in knobs.KNOBS if k.path.exists()]
+    knobs_before = {f: f.read_text() for f in knob_files}
+    if knobs.RT_RUNTIME.path.read_text().strip() == "-1":
+        pytest.skip("RT throttling is off on this machine already: nothing to put back")
     p, out_dir = _start(tmp_path, "paper_dist", "--duration", "30", "--viz", "off", "--channel", channel(),
-                        "--interface", "unixcan")  # fmt: skip
+                        "--interface", "unixcan", "--set", "realtime.halt_poll_us=150")  # fmt: skip
     _wait_running(out_dir)
     plant_cpu = CPUS[-1]
     assert plant_cpu not in os.sched_getaffinity(kthreadd_on_every_cpu)  # moved for the run
     assert iso_mod.state_file(plant_cpu).exists()
+    assert knobs.RT_RUNTIME.path.read_text().strip() == "-1"  # held for the spinning plant
+    if knobs.HALT_POLL.path.exists():
+        assert knobs.HALT_POLL.path.read_text().strip() == "150000"
     children = _child_pids(p.pid)
     os.kill(p.pid, signal.SIGKILL)
     assert not _gone_within(children, 1.0)
@@ -95,6 +105,8 @@ def test_isolation_left_by_a_killed_host_is_restored_by_the_doctor(tmp_path, kth
     assert plant_cpu in os.sched_getaffinity(kthreadd_on_every_cpu)
     assert not iso_mod.state_file(plant_cpu).exists()
     _same_where_both_exist(before, _snapshot())
+    assert "dropped the hold of run process" in out.stdout, out.stdout
+    assert {f: f.read_text() for f in knob_files} == knobs_before
 
 
 def test_the_doctor_removes_the_sockets_of_killed_nodes_and_spares_live_ones():

@@ -41,6 +41,9 @@ def check_report(out: Path, stages: tuple[str, ...]) -> dict:
 
 
 def test_every_stage_is_written_and_consistent(tmp_path):
+    from emulator.runtime import knobs
+
+    knob_files = {k.path: k.path.read_text() for k in knobs.KNOBS if k.path.exists()}
     out = tmp_path / "t"
     p = cli("timing", "--seconds", "0.3", "--period-us", "1000", "--pair", "paper_dist", "--out", str(out), "--quiet",
             timeout=300)  # fmt: skip
@@ -51,6 +54,12 @@ def test_every_stage_is_written_and_consistent(tmp_path):
     assert Path(pair["run_dir"], "timing.json").exists() and pair["ticks"] == 300
     cpus = data["cpus"]
     assert len(data["stages"]["floor"]["runs"]) == len(cpus) * 2 * (2 if len(cpus) > 1 else 1)
+    # each CPU: the bare spin and the loop of the node the pair puts there (the plant on the last)
+    loops = {(r["cpu"], r["shape"]) for r in data["stages"]["floor"]["runs"]}
+    if len(cpus) > 1:
+        assert loops == {(c, "spin") for c in cpus} | {(cpus[-1], "plant")} | {(c, "controller") for c in cpus[:-1]}
+        assert set(data["kernel_knobs"]) <= {"halt-poll", "rt-runtime"} and "rt-runtime" in data["kernel_knobs"]
+    assert {k: k.read_text() for k in knob_files} == knob_files  # every knob put back
     for line in p.stdout.splitlines()[:4]:
         assert line.split(":")[0] in ("machine", "floor", "bus", "pair")
 
