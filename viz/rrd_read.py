@@ -121,7 +121,8 @@ def read_scalars(path: str | Path, timeline: str = "tick") -> dict[str, tuple[np
 def latest_at(ticks: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
     """The series (``ticks`` ascending, ``values``) at every tick of ``at``: the value of its latest
     row at or before that tick (NaN before its first row): Rerun's latest-at semantics, with which
-    its viewer reads a series at a time; the viz thins series on that basis (viz.send.rows_to_send)."""
+    its viewer reads a series at a time (a ring series has a row at every tick of its ring; a
+    per-batch one, a bus rate, is read this way)."""
     pos = np.searchsorted(ticks, at, side="right") - 1
     out = np.full(len(at), np.nan)
     ok = pos >= 0
