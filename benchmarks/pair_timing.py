@@ -69,13 +69,10 @@ def main() -> None:
         iso = isolate_cpu(plant_cpu, [c for c in cpus if c != plant_cpu], move_irqs=args.isolate == "all")
     holds: list[knobs.Hold] = []
     shape = sets.get("realtime.plant_shape", RealtimeConfig().plant_shape)
-    halt_poll_us = float(sets.get("realtime.halt_poll_us", RealtimeConfig().halt_poll_us))
-    if two and halt_poll_us > 0:
-        holds.append(knobs.hold(knobs.HALT_POLL, round(halt_poll_us * 1000)))
-    if two and shape == "spin":
-        holds.append(knobs.hold(knobs.RT_RUNTIME, knobs.UNTHROTTLED))
-        if not holds[-1].in_force:
-            shape = "sleep"  # as the run itself falls back
+    if two:
+        halt_poll_us = float(sets.get("realtime.halt_poll_us", RealtimeConfig().halt_poll_us))
+        holds, spinning = knobs.hold_for_pair(spin=shape == "spin", halt_poll_us=halt_poll_us)
+        shape = "spin" if spinning else "sleep"  # as the run itself falls back
     # the duty each node puts on its CPU: [us before the period boundary, us busy after it]
     spin_us = 100.0 if shape == "spin" else float(sets.get("realtime.spin_us", RealtimeConfig().spin_us))
     poll_us = float(sets.get("realtime.controller_poll_us", RealtimeConfig().controller_poll_us))

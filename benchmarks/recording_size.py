@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
@@ -33,10 +32,8 @@ def one_run(tree: Path, duration: float, out: Path) -> dict[str, float]:
     run_dir = max(out.iterdir(), key=lambda p: p.stat().st_mtime)
     done = next(line for line in (run_dir / "viz.log").read_text().splitlines() if line.startswith("viz: done "))
     stats = json.loads(done[len("viz: done "):])
-    summary = (run_dir / "summary.md").read_text()
-    status = re.search(r"status (\S+)", summary)
     return {"rrd": (run_dir / "recording.rrd").stat().st_size, "parquet": (run_dir / "signals.parquet").stat().st_size,
-            "viz_cpu_s": float(stats["cpu_s"]), "completed": float(bool(status and status.group(1) == "completed"))}
+            "viz_cpu_s": float(stats["cpu_s"])}
 
 
 def main() -> None:

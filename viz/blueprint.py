@@ -16,24 +16,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-import rerun as rr
 import rerun.blueprint as rrb
 from rerun.blueprint.encodings import ComponentSourceKind, VisualizerComponentMapping
+
+from viz.entities import PLOT_ORIGINS, plot_of
 
 if TYPE_CHECKING:
     from viz.layout import RecordedSeries
 
 __all__ = ["PLOT_ORIGINS", "plot_of", "run_blueprint", "visualizer"]
-
-PLOT_ORIGINS = ("/speed", "/currents", "/controller", "/timing/plant", "/timing/ctrl", "/timing/misses",
-                "/voltages", "/load", "/bus/raw", "/bus", "/plant")
-"""Origins of the time-series plots of `run_blueprint` (more specific first)."""
-
-
-def plot_of(path: str) -> str:
-    """The origin of the plot that shows the series at `path` ("" if none)."""
-    return next((o for o in PLOT_ORIGINS if path == o or path.startswith(o + "/")), "")
-
 
 def _window(window_s: float | None) -> list[rrb.VisibleTimeRange] | None:
     if window_s is None:
@@ -44,27 +35,11 @@ def _window(window_s: float | None) -> list[rrb.VisibleTimeRange] | None:
     ]
 
 
-_STYLE = {  # entities.Style -> (aggregation policy, interpolation mode)
-    "line": (None, None),
-    "step": ("Max", "StepAfter"),
-    "spiky": ("Max", None),
-    "chatter": ("MinMax", None),
-}
-
-
 def visualizer(rs: RecordedSeries, color: tuple[int, int, int] | None = None) -> object:
     """The ``SeriesLines`` visualizer that draws one recorded series (a struct field)."""
-    agg, interp = _STYLE[rs.series.style]
-    kwargs: dict[str, object] = {"names": rs.series.label}
-    if color is not None:
-        kwargs["colors"] = [color]
-    if agg is not None:
-        kwargs["aggregation_policy"] = agg
-    if interp is not None:
-        kwargs["interpolation_mode"] = interp
-    if not rs.series.visible:
-        kwargs["visible_series"] = [False]
-    return rr.SeriesLines(**kwargs).visualizer(mappings=[VisualizerComponentMapping(  # type: ignore[arg-type]
+    from viz.send import series_lines
+
+    return series_lines(rs.series, color).visualizer(mappings=[VisualizerComponentMapping(  # type: ignore[arg-type]
         target="Scalars:scalars", source_kind=ComponentSourceKind.SourceComponent,
         source_component=rs.component, selector=f".{rs.field}")])
 

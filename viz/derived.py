@@ -116,6 +116,7 @@ class BusRates:
         self._counters = {c: cols.index(c) for c in cols if _FRAME_COUNTER.match(c)}
         self._dropped = cols.index("tx_dropped") if "tx_dropped" in cols else None
         self._prev: tuple[float, float, np.ndarray] | None = None  # (t, k, counter values) at last batch end
+        self._series = self._declare()
 
     @property
     def active(self) -> bool:
@@ -124,6 +125,9 @@ class BusRates:
 
     def series(self) -> list[Series]:
         """The series `feed` produces, in its order (each `Rate` of a feed is one row of each)."""
+        return list(self._series)
+
+    def _declare(self) -> list[Series]:
         if not self.active:
             return []
         who = self._role
@@ -157,26 +161,17 @@ class BusRates:
         if dt <= 0:
             return []
         rates = (v1 - v0) / dt
-        out: list[Rate] = []
-        who = self._role
         totals = [n for n in self._counters if n in ("rx_frames", "tx_frames")]
         summed = set(totals) if totals else set(self._counters)  # totals, else the per-ID counters
-        total = 0.0
-        for name, r in zip(self._counters, rates, strict=False):
-            out.append(Rate(f"/bus/rate/{who}/{name}", f"{who} {name.replace('_', ' ')} [frames/s]",
-                            int(k1), t1, float(r)))
-            if name in summed:
-                total += float(r)
-        if who == "plant" and "tx_frames" not in self._counters:
+        values = [float(r) for r in rates[: len(self._counters)]]
+        total = sum(v for v, name in zip(values, self._counters, strict=True) if name in summed)
+        if self._role == "plant" and "tx_frames" not in self._counters:
             tick_rate = (k1 - k0) / dt
             dropped = float(rates[-1]) if self._dropped is not None else 0.0
-            tx = 2.0 * tick_rate + 10.0 - dropped
-            out.append(Rate("/bus/rate/plant/tx_estimate", "plant tx, estimated 2/tick + 10 Hz [frames/s]",
-                            int(k1), t1, tx))
-            total += tx
-        out.append(Rate(f"/bus/load/{who}", f"bus load seen by {who}, 111 bit/frame at 1 Mbit/s [%]",
-                        int(k1), t1, 100.0 * total * BITS_PER_FRAME / NOMINAL_BITRATE))
-        return out
+            values.append(2.0 * tick_rate + 10.0 - dropped)  # tx_estimate
+            total += values[-1]
+        values.append(100.0 * total * BITS_PER_FRAME / NOMINAL_BITRATE)  # the bus load
+        return [Rate(s.path, s.label, int(k1), t1, v) for s, v in zip(self._series, values, strict=True)]
 
 
 class RowDerived:
@@ -241,13 +236,14 @@ class RowDerived:
     def compute(self, cols: np.ndarray, starts_us: np.ndarray | None = None,
                 next_starts_us: np.ndarray | None = None) -> list[tuple[Series, np.ndarray]]:
         """`cols`: the batch by column (ncols, n); `starts_us`, `next_starts_us`: the plant's start of
-        tick k and of tick k+1 for each row [µs since T0] (None: k·Ts and (k+1)·Ts). Returns (series,
-        values) for each derived series."""
+        tick k and of tick k+1 for each row [µs since T0] (None: k·Ts; NaN or None for tick k+1:
+        tick k's start + Ts). Returns (series, values) for each derived series."""
         if self.items and self.needs_plant_starts:
             if starts_us is None:
                 starts_us = 1e6 * cols[self._it]
-            if next_starts_us is None:
-                next_starts_us = starts_us + self._period_us
+            after = starts_us + self._period_us
+            next_starts_us = after if next_starts_us is None else np.where(np.isnan(next_starts_us), after,
+                                                                            next_starts_us)
         else:
             starts_us = next_starts_us = np.empty(0)
         return [(s, np.ascontiguousarray(f(cols, starts_us, next_starts_us), dtype=np.float64))

@@ -14,7 +14,17 @@ from typing import Literal
 
 from viz.signals import Style, signal
 
-__all__ = ["ESO_DISTURBANCE", "Series", "map_columns", "ring_role"]
+__all__ = ["ESO_DISTURBANCE", "PLOT_ORIGINS", "Series", "map_columns", "plot_of", "ring_role"]
+
+PLOT_ORIGINS = ("/speed", "/currents", "/controller", "/timing/plant", "/timing/ctrl", "/timing/misses",
+                "/voltages", "/load", "/bus/raw", "/bus", "/plant")
+"""Origins of the time-series plots of viz/blueprint.py's `run_blueprint` (more specific first)."""
+
+
+def plot_of(path: str) -> str:
+    """The origin of the plot that shows the series at `path` ("" if none)."""
+    return next((o for o in PLOT_ORIGINS if path == o or path.startswith(o + "/")), "")
+
 
 ESO_DISTURBANCE = "eso_d"
 """The controller's raw ESO disturbance estimate d̂ [rad/s²]: with the run's inertia the viz shows
@@ -26,7 +36,7 @@ class Series:
     """One ring column shown as one scalar series."""
 
     column: str  # the ring column it comes from
-    path: str  # series path: its plot (viz.blueprint.plot_of) and its name in readers
+    path: str  # series path: its plot (plot_of) and its name in readers
     label: str  # legend, with its unit
     style: Style = "line"
     visible: bool = True

@@ -30,12 +30,12 @@ import pyarrow as pa
 import rerun as rr
 
 from viz.entities import Role, Series
+from viz.send import SIM_TIME, Column, sim_time_index, unit_lists
 
 __all__ = ["MANIFEST", "RecordedSeries", "RingLayout", "entity_of", "field_of"]
 
 MANIFEST = "pmsm_hil:manifest"
 _I32_MIN, _I32_MAX = -(2**31), 2**31 - 1  # a tick counter reaches it after 59 h at 10 kHz
-TIMELINE = "sim_time"
 _ENTITIES = {"plant": "/plant", "ctrl": "/controller"}
 
 
@@ -59,54 +59,18 @@ class RecordedSeries:
     field: str
 
 
-class _Column:
-    """A component column (``component_descriptor`` / ``as_arrow_array``) for ``rr.send_columns``."""
-
-    __slots__ = ("_array", "_descriptor")
-
-    def __init__(self, component: str, array: pa.Array) -> None:
-        self._descriptor = rr.ComponentDescriptor(component)
-        self._array = array
-
-    def component_descriptor(self) -> rr.ComponentDescriptor:
-        return self._descriptor
-
-    def as_arrow_array(self) -> pa.Array:
-        return self._array
-
-
-class _Index:
-    """The ``sim_time`` timeline column (``TimeColumnLike``)."""
-
-    __slots__ = ("_array",)
-
-    def __init__(self, t_s: np.ndarray) -> None:
-        ns = np.rint(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64).view("timedelta64[ns]")
-        self._array = pa.array(ns, pa.duration("ns"))
-
-    def timeline_name(self) -> str:
-        return TIMELINE
-
-    def as_arrow_array(self) -> pa.Array:
-        return self._array
-
-
-def _unit_lists(values: pa.Array) -> pa.Array:
-    """`values` as a list array of one element per row (Rerun's component column shape)."""
-    return pa.ListArray.from_arrays(pa.array(np.arange(len(values) + 1, dtype=np.int32)), values)
-
-
 class _Struct:
     """The fields of one struct component: names, and which are int32."""
 
     def __init__(self, component: str, series: list[Series]) -> None:
         self.component = component
+        self.descriptor = rr.ComponentDescriptor(component)
         self.series = series
         self.fields = [field_of(s.path) for s in series]
         self.integer = [s.integer for s in series]
         self.inexact = 0  # values of integer fields that were not integers or beyond int32 (stored rounded, clipped)
 
-    def column(self, values: list[np.ndarray]) -> _Column:
+    def column(self, values: list[np.ndarray]) -> Column:
         arrays = []
         for v, integer in zip(values, self.integer, strict=True):
             if integer:
@@ -115,7 +79,7 @@ class _Struct:
                 arrays.append(pa.array(r.astype(np.int32)))
             else:
                 arrays.append(pa.array(v, pa.float64()))
-        return _Column(self.component, _unit_lists(pa.StructArray.from_arrays(arrays, self.fields)))
+        return Column(self.descriptor, unit_lists(pa.StructArray.from_arrays(arrays, self.fields)))
 
 
 class RingLayout:
@@ -142,7 +106,7 @@ class RingLayout:
         """The JSON manifest: period and, per component, each field's series path, legend, style."""
         return json.dumps({
             "period_ns": self.period_ns,
-            "timeline": TIMELINE,
+            "timeline": SIM_TIME,
             "components": {st.component: [{"field": f, "path": s.path, "label": s.label, "style": s.style,
                                            "integer": s.integer} for s, f in zip(st.series, st.fields, strict=True)]
                            for st in (self.signals, self.rates) if st.series},
@@ -156,12 +120,12 @@ class RingLayout:
     def send_signals(self, rec: rr.RecordingStream, t_s: np.ndarray, values: list[np.ndarray]) -> None:
         """One row per element of `t_s` [s]: `values` holds one array per series, in order."""
         if self.signals.series and len(t_s):
-            rr.send_columns(self.entity, indexes=[_Index(t_s)], columns=[self.signals.column(values)],  # type: ignore[list-item]
+            rr.send_columns(self.entity, indexes=[sim_time_index(t_s)], columns=[self.signals.column(values)],  # type: ignore[list-item]
                             recording=rec)
 
     def send_rates(self, rec: rr.RecordingStream, t_s: float, values: list[float]) -> None:
         """One row of bus rates at time `t_s` [s], one value per rate series, in order."""
         if self.rates.series:
-            rr.send_columns(self.entity, indexes=[_Index(np.array([t_s]))],  # type: ignore[list-item]
+            rr.send_columns(self.entity, indexes=[sim_time_index(np.array([t_s]))],  # type: ignore[list-item]
                             columns=[self.rates.column([np.array([v], dtype=np.float64) for v in values])],
                             recording=rec)

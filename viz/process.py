@@ -220,6 +220,7 @@ class VizSession:
                 ik=ring.columns.index("k"), it=ring.columns.index("t")))
         self.feeds.sort(key=lambda f: f.role != "plant")  # the plant first: its tick starts serve the others
         self.plant = next((f for f in self.feeds if f.role == "plant" and "t_start_us" in f.ring.columns), None)
+        self.plant_start_col = self.plant.ring.columns.index("t_start_us") if self.plant is not None else -1
         self.starts = _PlantStarts()
         picker = ColorPicker()
         self.recorded = [rs for f in self.feeds for rs in f.layout.recorded()]
@@ -252,7 +253,7 @@ class VizSession:
                 send_texts(self.rec, "/events", index_columns(np.array([k_first]), np.array([t_first])),
                            [f"viz lost {lost} rows of ring {f.name} (ring wrapped)"], ["ERROR"])
             if f is self.plant and len(rows):
-                self.starts.add(rows[:, f.ik], rows[:, f.ring.columns.index("t_start_us")])
+                self.starts.add(rows[:, f.ik], rows[:, self.plant_start_col])
             rows = self._release(f, rows, final)
             if len(rows) == 0:
                 continue
@@ -263,7 +264,6 @@ class VizSession:
                     starts = nxt = None
                     if self.plant is not None and f.row_derived.needs_plant_starts:
                         starts, nxt = self.starts.at(cols[f.ik]), self.starts.at(cols[f.ik] + 1)
-                        nxt = np.where(np.isnan(nxt), starts + f.layout.period_ns * 1e-3, nxt)
                     values += [v for _, v in f.row_derived.compute(cols, starts, nxt)]
                 f.layout.send_signals(self.rec, cols[f.it], values)
             ev = f.events.feed(rows)

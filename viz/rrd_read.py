@@ -27,7 +27,7 @@ import pyarrow as pa
 if TYPE_CHECKING:
     from rerun.chunk import Chunk
 
-__all__ = ["blueprint_count", "latest_at", "manifests", "read_labels", "read_scalars", "read_texts"]
+__all__ = ["blueprint_count", "latest_at", "read_labels", "read_scalars", "read_texts"]
 
 _SCALARS = "Scalars:scalars"
 _MANIFEST = "pmsm_hil:manifest"
@@ -54,15 +54,22 @@ def _flat_single(col: pa.ChunkedArray | pa.Array, what: str) -> np.ndarray:
     return arr.flatten().to_numpy(zero_copy_only=False).astype(np.float64)
 
 
-def manifests(path: str | Path) -> dict[str, dict]:
-    """entity -> its manifest (viz/layout.py RingLayout.manifest), for every ring entity."""
-    out: dict[str, dict] = {}
+def _manifest(rb: pa.RecordBatch) -> dict | None:
+    """The manifest (viz/layout.py RingLayout.manifest) a static chunk holds, if any."""
+    return json.loads(rb.column(_MANIFEST).to_pylist()[-1][0]) if _MANIFEST in rb.schema.names else None
+
+
+def _scan(path: str | Path) -> tuple[dict[str, dict], list[tuple[str, pa.RecordBatch]]]:
+    """One pass over the file: (entity -> its manifest, [(entity, record batch) of each temporal chunk])."""
+    found: dict[str, dict] = {}
+    temporal: list[tuple[str, pa.RecordBatch]] = []
     for chunk in _chunks(path):
-        if chunk.is_static:
-            rb = chunk.to_record_batch()
-            if _MANIFEST in rb.schema.names:
-                out[chunk.entity_path] = json.loads(rb.column(_MANIFEST).to_pylist()[-1][0])
-    return out
+        rb = chunk.to_record_batch()
+        if not chunk.is_static:
+            temporal.append((chunk.entity_path, rb))
+        elif (man := _manifest(rb)) is not None:
+            found[chunk.entity_path] = man
+    return found, temporal
 
 
 def _index(rb: pa.RecordBatch, timeline: str, period_ns: int | None) -> np.ndarray | None:
@@ -85,13 +92,9 @@ def _index(rb: pa.RecordBatch, timeline: str, period_ns: int | None) -> np.ndarr
 
 def read_scalars(path: str | Path, timeline: str = "tick") -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Every series of the recording: (index on `timeline`, values), ordered by index."""
-    layout = manifests(path)
+    layout, temporal = _scan(path)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for chunk in _chunks(path):
-        if chunk.is_static:
-            continue
-        rb = chunk.to_record_batch()
-        ent = chunk.entity_path
+    for ent, rb in temporal:
         man = layout.get(ent)
         idx = _index(rb, timeline, man["period_ns"] if man else None)
         if idx is None:
@@ -166,8 +169,7 @@ def read_labels(path: str | Path) -> dict[str, str]:
             vals = rb.column(_NAMES).to_pylist()
             if vals and vals[-1]:
                 out[chunk.entity_path] = vals[-1][0]
-        if _MANIFEST in rb.schema.names:
-            man = json.loads(rb.column(_MANIFEST).to_pylist()[-1][0])
+        if (man := _manifest(rb)) is not None:
             out.update({f["path"]: f["label"] for fields in man["components"].values() for f in fields})
     return out
 

@@ -9,7 +9,7 @@ protocol that ``send_columns`` consumes (``timeline_name``/``as_arrow_array`` an
 
 Timelines: ``tick`` (sequence, from column ``k``) and ``sim_time`` (duration, from ``t`` in s).
 Used for the comparison recordings (viz/multi.py) and the event log; a run's ring series are
-stored by viz/layout.py.
+stored by viz/layout.py with the same column, list and timeline builders.
 """
 
 from __future__ import annotations
@@ -20,11 +20,23 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from viz.entities import Series
+from viz.entities import Series, plot_of
 
-__all__ = ["ColorPicker", "Index", "index_columns", "log_series_style", "send_scalars", "send_texts"]
+__all__ = [
+    "ColorPicker",
+    "Column",
+    "Index",
+    "index_columns",
+    "log_series_style",
+    "send_scalars",
+    "send_texts",
+    "series_lines",
+    "sim_time_index",
+    "unit_lists",
+]
 
 _SCALARS = rr.Scalars.descriptor_scalars()
+SIM_TIME = "sim_time"  # the duration timeline of every recording
 _offsets: list[pa.Array] = [pa.array(np.arange(8193, dtype=np.int32))]  # list offsets 0..n: sliced, grown on demand
 
 _STYLE = {  # entities.Style -> (aggregation policy, interpolation mode)
@@ -65,36 +77,50 @@ class Index:
         return self._array
 
 
-class _Scalars:
-    """A column of one float64 scalar per row (component ``Scalars:scalars``); `values` should be
-    contiguous (a strided view costs pyarrow a slow copy)."""
+class Column:
+    """One component column (``component_descriptor`` / ``as_arrow_array``) for ``rr.send_columns``."""
 
-    __slots__ = ("_array",)
+    __slots__ = ("_array", "_descriptor")
 
-    def __init__(self, values: np.ndarray) -> None:
-        n = len(values)
-        if len(_offsets[0]) < n + 1:
-            _offsets[0] = pa.array(np.arange(2 * n + 1, dtype=np.int32))
-        offsets = _offsets[0].slice(0, n + 1)  # zero-copy
-        self._array = pa.ListArray.from_arrays(offsets, pa.array(values, pa.float64()))
+    def __init__(self, descriptor: rr.ComponentDescriptor, array: pa.Array) -> None:
+        self._descriptor = descriptor
+        self._array = array
 
     def component_descriptor(self) -> rr.ComponentDescriptor:
-        return _SCALARS
+        return self._descriptor
 
     def as_arrow_array(self) -> pa.Array:
         return self._array
 
 
+def unit_lists(values: pa.Array) -> pa.ListArray:
+    """`values` as a list array of one element per row (Rerun's component column shape)."""
+    n = len(values)
+    if len(_offsets[0]) < n + 1:
+        _offsets[0] = pa.array(np.arange(2 * n + 1, dtype=np.int32))
+    return pa.ListArray.from_arrays(_offsets[0].slice(0, n + 1), values)  # the offsets: zero-copy
+
+
+def _scalars(values: np.ndarray) -> Column:
+    """A column of one float64 scalar per row (``Scalars:scalars``); `values` should be contiguous
+    (a strided view costs pyarrow a slow copy)."""
+    return Column(_SCALARS, unit_lists(pa.array(values, pa.float64())))
+
+
+def sim_time_index(t: np.ndarray) -> Index:
+    """The ``sim_time`` timeline (a duration, ns) for rows at times `t` [s]."""
+    ns = np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64).view("timedelta64[ns]")
+    return Index(SIM_TIME, pa.array(ns, pa.duration("ns")))
+
+
 def index_columns(k: np.ndarray, t: np.ndarray) -> list[Index]:
     """The two timelines for rows with tick indices `k` and times `t` [s]."""
-    tick = pa.array(np.rint(k).astype(np.int64), pa.int64())
-    ns = np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64).view("timedelta64[ns]")
-    return [Index("tick", tick), Index("sim_time", pa.array(ns, pa.duration("ns")))]
+    return [Index("tick", pa.array(np.rint(k).astype(np.int64), pa.int64())), sim_time_index(t)]
 
 
 def send_scalars(rec: rr.RecordingStream, path: str, index: list[Index], values: np.ndarray) -> None:
     """Send one scalar per row of `index` to entity `path` (``Scalars``)."""
-    rr.send_columns(path, indexes=index, columns=[_Scalars(values)], recording=rec)  # type: ignore[list-item]
+    rr.send_columns(path, indexes=index, columns=[_scalars(values)], recording=rec)  # type: ignore[list-item]
 
 
 def send_texts(rec: rr.RecordingStream, path: str, index: list[Index], texts: Sequence[str],
@@ -112,16 +138,13 @@ class ColorPicker:
     """Distinct colours within one plot: the fixed COLORS first, then the palette in order."""
 
     def __init__(self) -> None:
-        from viz.blueprint import plot_of
-
-        self._plot_of = plot_of
         self._used: dict[str, list[tuple[int, int, int]]] = {}
         self._fixed: dict[str, list[tuple[int, int, int]]] = {}
         for p, c in COLORS.items():
             self._fixed.setdefault(plot_of(p), []).append(c)
 
     def pick(self, path: str) -> tuple[int, int, int]:
-        plot = self._plot_of(path)
+        plot = plot_of(path)
         used = self._used.setdefault(plot, [])
         fixed = self._fixed.get(plot, [])
         color = COLORS.get(path) or next((c for c in PALETTE if c not in used and c not in fixed),
@@ -130,10 +153,8 @@ class ColorPicker:
         return color
 
 
-def log_series_style(
-    rec: rr.RecordingStream, series: Series, color: tuple[int, int, int] | None = None
-) -> None:
-    """Static ``SeriesLines`` for one series: legend name with unit, colour, zoom-out aggregation."""
+def series_lines(series: Series, color: tuple[int, int, int] | None = None) -> rr.SeriesLines:
+    """How one series is drawn: legend name with unit, colour, zoom-out aggregation, staircase."""
     agg, interp = _STYLE[series.style]
     kwargs: dict[str, object] = {"names": series.label}
     if agg is not None:
@@ -144,4 +165,11 @@ def log_series_style(
         kwargs["colors"] = [color or COLORS[series.path]]
     if not series.visible:
         kwargs["visible_series"] = [False]
-    rec.log(series.path, rr.SeriesLines(**kwargs), static=True)  # type: ignore[arg-type]
+    return rr.SeriesLines(**kwargs)  # type: ignore[arg-type]
+
+
+def log_series_style(
+    rec: rr.RecordingStream, series: Series, color: tuple[int, int, int] | None = None
+) -> None:
+    """Static ``SeriesLines`` (:func:`series_lines`) for a series that is an entity of its own."""
+    rec.log(series.path, series_lines(series, color), static=True)

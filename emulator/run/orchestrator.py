@@ -348,21 +348,18 @@ def _plant_shape(sc: Scenario, rt_cpu: int | None, others: list[int]) -> tuple[l
     deadline. Guest halt-polling is held at ``halt_poll_us`` where the kernel has it (the
     controller, which sleeps between samples, then wakes on a running vCPU); emulator/runtime/knobs.py."""
     rt = sc.realtime
-    holds: list[knobs.Hold] = []
-    if rt.halt_poll_us > 0 and rt_cpu is not None and others:
-        holds.append(knobs.hold(knobs.HALT_POLL, round(rt.halt_poll_us * 1000)))
     sleep = {"asked": rt.plant_shape, "shape": "sleep", "spin_us": rt.spin_us}
-    if rt.plant_shape != "spin":
-        return holds, rt.spin_us, sleep
-    if rt_cpu is None or not others or not rt.sched_fifo:
-        why = "no CPU of its own" if rt_cpu is None or not others else "realtime.sched_fifo is off"
-        return holds, rt.spin_us, {**sleep, "why": why}
-    throttle = knobs.hold(knobs.RT_RUNTIME, knobs.UNTHROTTLED)
-    holds.append(throttle)
-    if throttle.in_force:
+    if rt_cpu is None or not others:
+        return [], rt.spin_us, {**sleep, "why": "no CPU of its own"} if rt.plant_shape == "spin" else sleep
+    want_spin = rt.plant_shape == "spin" and rt.sched_fifo
+    holds, spinning = knobs.hold_for_pair(spin=want_spin, halt_poll_us=rt.halt_poll_us)
+    if spinning:
         period_us = sc.control_period * 1e6
         return holds, period_us, {"asked": "spin", "shape": "spin", "spin_us": period_us}
-    return holds, rt.spin_us, {**sleep, "why": f"RT throttling stays on: {throttle.reason}"}
+    if rt.plant_shape != "spin":
+        return holds, rt.spin_us, sleep
+    why = "realtime.sched_fifo is off" if not want_spin else f"RT throttling stays on: {holds[-1].reason}"
+    return holds, rt.spin_us, {**sleep, "why": why}
 
 
 def _spawn_pair(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, interface: str,

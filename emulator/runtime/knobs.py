@@ -123,6 +123,17 @@ def hold(knob: Knob, value: int) -> Hold:
     return h
 
 
+def hold_for_pair(*, spin: bool, halt_poll_us: float) -> tuple[list[Hold], bool]:
+    """Hold what a pair whose plant has a CPU of its own runs with: guest halt-polling at
+    `halt_poll_us` [µs] (0: left alone) and, for a plant that is to `spin`, RT throttling lifted.
+    Returns (the holds, whether the plant may spin: the throttling is off)."""
+    holds = [hold(HALT_POLL, round(halt_poll_us * 1000))] if halt_poll_us > 0 else []
+    if not spin:
+        return holds, False
+    holds.append(hold(RT_RUNTIME, UNTHROTTLED))
+    return holds, holds[-1].in_force
+
+
 def _put_back(knob: Knob, value: int, old: int) -> None:
     if _read(knob.path) == value and old != value:  # a change made by someone else since is left alone
         try:

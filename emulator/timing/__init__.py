@@ -37,7 +37,6 @@ FLOOR_LIMIT_PCT = 1.0  # a CPU whose bare loop misses more than this, beside the
 BUS_LOST_LIMIT_PCT = 0.1  # pings never answered at the loop's rate
 BUS_LATE_LIMIT_PCT = 1.0  # answers later than one period at the loop's rate
 PAIR_RATIO_LIMIT = 2.5  # the pair's overruns / late commands against the floor of its CPU (spin beside the duty)
-HALT_POLL_US = 200.0  # realtime.halt_poll_us's default, held for the floors as the pair holds it
 
 
 class TimingCheckError(Exception):
@@ -131,12 +130,13 @@ def _floor_cases(cpus: list[int]) -> list[tuple[int, str, str]]:
 
 
 def _hold_knobs(cpus: list[int]) -> list[Any]:
-    """Hold the kernel knobs the pair holds (two CPUs and root; else nothing changes)."""
+    """Hold the kernel knobs the pair holds with its defaults (two CPUs and root; else nothing changes)."""
+    from emulator.run.scenario import RealtimeConfig
     from emulator.runtime import knobs
 
     if len(cpus) < 2:
         return []
-    return [knobs.hold(knobs.HALT_POLL, round(HALT_POLL_US * 1000)), knobs.hold(knobs.RT_RUNTIME, knobs.UNTHROTTLED)]
+    return knobs.hold_for_pair(spin=True, halt_poll_us=RealtimeConfig().halt_poll_us)[0]
 
 
 def stage_floor(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
