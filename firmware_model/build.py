@@ -12,7 +12,7 @@ from __future__ import annotations
 from firmware_model.eso import FixedEso
 from firmware_model.laws import RPM_PER_RAD_S
 from firmware_model.params import Design
-from firmware_model.qformats import LONG_GUARD, Q_A, Q_I, Q_LPF, Q_OM, Q_W
+from firmware_model.qformats import LONG_GUARD, Q_A, Q_I, Q_LPF, Q_OM, Q_W, Table
 from firmware_model.smc_fixed import FIXED_CLASSES, FixedController
 from firmware_model.smc_float import integral_bound
 from firmware_model.tables import block_weights, gl_weights, pow_table, qconst
@@ -31,6 +31,23 @@ def q_int(value: float, q: int, what: str, bits: int = 31) -> int:
     if not -(1 << bits) <= v < (1 << bits):
         raise ValueError(f"{what} = {value} does not fit its Q{q} format (|x| < {2.0 ** (bits - q):g})")
     return v
+
+
+def fractional_weights(g: dict, h: float, n: int) -> tuple[tuple[Table, int], tuple[Table, int]]:
+    """The two Grünwald–Letnikov MACs of FOSMC over the last ``n`` samples of e (Ts = ``h`` [s]),
+    each quantised in its own block format: (S weights, q_d) with S = k_i D^(−α) e + k_d D^β e
+    [rad/s] and (T weights, q_t) with T = k_i D^(1−α) e + k_d D^(1+β) e [rad/s²]. Each operator has
+    its own weights (T is not the difference of S: a sample leaving the memory then moves T by its
+    own, small, last weight only). Both MACs stay below 2^62 for samples within ±2^26."""
+    a, b = g["alpha"], g["beta"]
+    wm, wb = gl_weights(-a, n), gl_weights(b, n)
+    wm1, wb1 = gl_weights(1.0 - a, n), gl_weights(1.0 + b, n)
+    dj = [g["ki"] * h**a * x + g["kd"] * h**-b * y for x, y in zip(wm, wb, strict=True)]
+    cj = [g["ki"] * h ** (a - 1.0) * x + g["kd"] * h ** (-1.0 - b) * y for x, y in zip(wm1, wb1, strict=True)]
+    s_block = block_weights(dj, acc_bits=62, sample_bits=GL_SAMPLE_BITS)
+    # T is taken by a normalised multiply: its block may be coarser than 1 (large k_d·h^(−1−β))
+    t_block = block_weights(cj, acc_bits=62, sample_bits=GL_SAMPLE_BITS, min_q=-30)
+    return s_block, t_block
 
 
 def _eso(d: Design) -> FixedEso | None:
@@ -145,19 +162,17 @@ def build_fixed(d: Design) -> FixedController:
         derived = g["form"] == "derived"
         flags["derived"] = derived
         nmem, h = int(g["memory"]), d.Ts
-        wm, wb = gl_weights(-g["alpha"], nmem), gl_weights(g["beta"], nmem)
-        dj = [g["ki"] * h ** g["alpha"] * a + g["kd"] * h ** -g["beta"] * b for a, b in zip(wm, wb, strict=True)]
-        # |S_x| < 2^62 (ΔS_x fits int64) for history samples within ±2^26 (±1024 rad/s, saturated)
-        weights, qd = block_weights(dj, acc_bits=62, sample_bits=GL_SAMPLE_BITS)
-        if qd < 1:
-            raise ValueError("fractional gains k_i, k_d too large for the surface accumulator")
         kp = g["kp"] if derived else 1.0
+        (s_weights, qd), (t_weights, qt) = fractional_weights(g, h, nmem)
+        if qd < 1 or max(abs(v) for v in t_weights) >= 1 << 30:
+            raise ValueError("fractional gains k_i, k_d too large for the surface accumulator")
         a = d.motor["B"] / d.motor["J"]
         e_gain = g["w"] * ic if derived else (g["w"] + a) * g["kp"] * ic  # w·k_p·e/k_p, or (w + a)·k_p·e
         wsm, _, wss = qconst(g["w"] * ic / kp, qd + Q_W, Q_I)
-        dsm, _, dss = qconst(ic / (h * kp), qd + Q_W, Q_I)
+        tsm, _, tss = qconst(ic / kp, qt + Q_W, Q_I)
         k = (
-            weights,
+            s_weights,
+            t_weights,
             (1 << GL_SAMPLE_BITS) - 1,
             1 << (qd - 1),
             qd,  # S_x (Q(qd+16)) → S (Q16)
@@ -165,13 +180,13 @@ def build_fixed(d: Design) -> FixedController:
             *qconst(e_gain, Q_W, Q_I),
             wsm,
             wss,
-            dsm,
-            dss,
+            tsm,
+            tss,
             *(qconst(g["ks"] * ic / kp, Q_FRAC, Q_I) if derived else qconst(g["ks"] * d.Ts * ic, Q_FRAC, Q_X)),
             *_boundary(g["phi"], Q_W),
             *dw,
         )
-        extra = {"weights": weights}
+        extra = {"weights": s_weights, "t_weights": t_weights}
         scale = _scale(integ=2.0**-Q_W)
     elif n == "adaptive":
         flags["rate"] = g["gain_law"] == "rate"

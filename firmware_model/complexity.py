@@ -7,7 +7,7 @@ Nothing here is an estimate:
   :class:`CountingInt`, an ``int`` subclass whose operators count themselves by kind, and every
   lookup table by a :class:`CountingTable`. Kinds: ``mul``; ``add`` (add, sub, negate);
   ``shift``; ``logic`` (and/or/xor); ``compare`` (<, <=, ==, truth tests, abs); ``table``
-  (indexed lookups; the GL MAC streams its weights and is counted as mul + add); ``clz``
+  (indexed lookups; the GL MACs, firmware_model/mac.py, count one mul and one add per tap); ``clz``
   (``bit_length``, one CLZ/NORM instruction). Configuration branches (ESO on/off) are not counted.
 * **bytes** are measured on the live objects: state = the int32 fields of the C struct
   (controller + ESO), buffers = ring buffers, params = scalar constants, tables = const arrays,
@@ -28,8 +28,9 @@ import statistics
 import time
 from collections import deque
 
-from firmware_model import fixedpoint
+from firmware_model import fixedpoint, smc_fixed
 from firmware_model.factory import make_controller
+from firmware_model.mac import mac
 from firmware_model.params import CONTROLLER_NAMES
 from firmware_model.qformats import Table
 
@@ -134,6 +135,13 @@ def _wrap(v):
     if isinstance(v, tuple):
         return tuple(_wrap(x) for x in v)
     return v
+
+
+def _counting_mac(weights, window) -> CountingInt:
+    """The MAC unit, counted: one multiply and one add per tap (the accumulator's)."""
+    _COUNTS["mul"] += len(weights)
+    _COUNTS["add"] += len(weights)
+    return CountingInt(mac(weights, window))
 
 
 def _state_names(obj) -> tuple[str, ...]:
@@ -262,6 +270,7 @@ def count_ops(ctrl, seq: list[tuple[int, int, int]]) -> tuple[dict, dict, int]:
     _instrument_consts(ctrl)
     saved_seed = fixedpoint.RSQRT_SEED
     fixedpoint.RSQRT_SEED = _wrap(saved_seed)
+    smc_fixed.mac = _counting_mac
     total = dict.fromkeys(KINDS, 0)
     peak = dict.fromkeys(KINDS, 0)
     max_bits = 0
@@ -281,6 +290,7 @@ def count_ops(ctrl, seq: list[tuple[int, int, int]]) -> tuple[dict, dict, int]:
                     max_bits = max(max_bits, int(getattr(obj, nm)).bit_length())
     finally:
         fixedpoint.RSQRT_SEED = saved_seed
+        smc_fixed.mac = mac
     n = max(1, len(seq))
     return {k: total[k] / n for k in KINDS}, peak, max_bits
 

@@ -49,6 +49,22 @@ PAPER_NAMES: dict[str, str] = {
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
+def finite_number(v: object) -> bool:
+    """``v`` is an int or float (not a bool) that a double holds, finite (an int of 400 digits is not)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
+def shown(v: object, limit: int = 40) -> str:
+    """``repr(v)``, cut to ``limit`` characters for a one-line message."""
+    r = repr(v)
+    return r if len(r) <= limit else f"{r[: limit - 1]}…"
+
+
 @dataclass(frozen=True)
 class Param:
     """One parameter of a law.
@@ -166,11 +182,11 @@ LAWS: dict[str, tuple[Param, ...]] = {
         _g("w", "w", "1/s", 0.0, 1.0e5, "linear reaching gain of ṡ = −w s − k_s sgn(s)"),
         _g("ks", "k_s", "rad/s³ (printed) or rad/s² (derived)", 0.0, 1.0e8, "switching gain"),
         _o("memory", "N", "samples", 2, 10000,
-           "Grünwald–Letnikov memory: the sums run over the last N samples (the paper's sum runs "
-           "from t0; N·Ts is the window)", integer=True),
+           "Grünwald–Letnikov memory: the four fractional sums run over the last N samples (the "
+           "paper's sums run from t0: N·Ts at least the run's length)", integer=True),
         _r("form", "form", ("printed", "derived"),
            "printed = the paper's i_q* as printed ((w + a)k_p e, k_s∫sgn(s)dt, no 1/k_p); derived = "
-           "i_q* re-derived from its s and reaching law: [ω̇* + (w s + ΔS/h + k_s sgn(s))/k_p]/χ"),
+           "i_q* re-derived from its s and reaching law: [ω̇* + (w s + T + k_s sgn(s))/k_p]/χ, T = k_i D^(1−α)e + k_d D^(1+β)e"),
         _PHI,
         _AW,
     ),
@@ -244,8 +260,8 @@ def validate_params(name: str, values: dict) -> dict[str, float | str | bool]:
                 raise ValueError(f"gain {g!r} of controller {name!r} must be true or false, got {v!r}")
             out[g] = v
         else:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-                raise ValueError(f"gain {g!r} of controller {name!r} must be a finite number, got {v!r}")
+            if not finite_number(v):
+                raise ValueError(f"gain {g!r} of controller {name!r} must be a finite number, got {shown(v)}")
             x = float(v)
             if not p.lo <= x <= p.hi:
                 raise ValueError(f"gain {g!r} = {v} of controller {name!r} is outside [{p.lo:g}, {p.hi:g}]")

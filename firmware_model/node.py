@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from operator import mul as _mul
 from typing import Any
 
 import can
@@ -39,6 +40,7 @@ WARM_UP_STEPS = 200  # steps of a throw-away controller before the run (allocati
 _CLAMPED, _ESO_ON = int(CommandFlag.IQ_CLAMPED), int(CommandFlag.ESO_ON)
 _MALFORMED = int(FaultBit.MALFORMED_FRAME)
 _RUNNING = int(NodeState.RUNNING)
+_INV_Q16 = 2.0**-16  # Q16 raw -> SI: a power of two, so the product equals raw / 65536 exactly
 
 
 @dataclass(frozen=True)
@@ -247,15 +249,21 @@ class ControllerNode:
 
     def _record(self, k: int, wref: int, iqref: int, w_raw: int, iq_q16: int, iq_k: int, sat: int,
                 t_recv_ns: int, t_send: int) -> None:  # fmt: skip
-        """Sample k's telemetry row: inputs used (the replay record), the firmware's fields, timing."""
+        """Sample k's telemetry row: inputs used (the replay record), the firmware's fields, timing.
+
+        One tuple, built in one expression (the per-sample cost of the recording: ~3 µs)."""
         t0 = self.t0_ns
-        row = [k * self.Ts, wref / 65536.0, iqref / 65536.0, iqref, w_raw, iq_q16, iq_k]
-        row += [v * s for v, s in zip(self.ctrl.telemetry(), self._tele_scale, strict=True)]
-        t_recv_us = (t_recv_ns - t0) * 1e-3 if t0 else 0.0
-        t_send_us = (t_send - t0) * 1e-3 if t0 else 0.0
+        if t0:
+            t_recv_us = (t_recv_ns - t0) * 1e-3
+            t_send_us = (t_send - t0) * 1e-3
+        else:  # lockstep: no clock
+            t_recv_us = t_send_us = 0.0
         rejected = self.rx_bad + self.speed_seq.out_of_window + self.current_seq.out_of_window + self.run_control.rejected
-        row += [sat, t_recv_us, t_send_us, t_send_us - t_recv_us, self.feedback_timeouts, rejected]
-        self.ring.write_row(k, row)
+        self.ring.write_row(k, (
+            k * self.Ts, wref * _INV_Q16, iqref * _INV_Q16, iqref, w_raw, iq_q16, iq_k,
+            *map(_mul, self.ctrl.telemetry(), self._tele_scale),
+            sat, t_recv_us, t_send_us, t_send_us - t_recv_us, self.feedback_timeouts, rejected,
+        ))  # fmt: skip
 
     def _send(self, msg: can.Message, k: int) -> None:
         inj = self.injector

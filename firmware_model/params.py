@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from firmware_model.gain_sets import resolve_gains
-from firmware_model.laws import CONTROLLER_NAMES, LAWS, law_params
+from firmware_model.laws import CONTROLLER_NAMES, LAWS, finite_number, law_params, shown
 
 __all__ = ["CONTROLLER_NAMES", "LAWS", "Design", "default_gains", "reference_segments", "resolve", "validate_gains"]
 
@@ -75,8 +75,8 @@ def chi_of(p: float, psi_f: float, J: float) -> float:
 
 
 def _num(v: object, what: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise ValueError(f"{what} must be a finite number, got {v!r}")
+    if not finite_number(v):
+        raise ValueError(f"{what} must be a finite number, got {shown(v)}")
     return float(v)
 
 

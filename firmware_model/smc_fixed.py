@@ -28,11 +28,9 @@ division, no math module (a test scans this module's AST).
 
 from __future__ import annotations
 
-from collections import deque
-from operator import mul
-
 from firmware_model.eso import FixedEso
 from firmware_model.fixedpoint import isqrt, mul_norm, pow_frac
+from firmware_model.mac import SampleRing, mac, weight_vector
 from firmware_model.qformats import (
     I32_MAX,
     I32_MIN,
@@ -377,47 +375,52 @@ class FixedTerminal(FixedController):
 class FixedFractional(FixedController):
     """FOSMC: s = k_p e + k_i D^(−α) e + k_d D^β e, ṡ = −w s − k_s sgn(s).
 
-    With S = k_i D^(−α) e + k_d D^β e (Grünwald–Letnikov over the last N samples) and the
-    derivatives D^(1−α) = d/dt D^(−α), D^(1+β) = d/dt D^β taken as one backward difference,
-    k_i D^(1−α) e + k_d D^(1+β) e = ΔS/h and the paper's i_q* reads
-      printed: [ω̇* + (w + a)·k_p·e + w·S + ΔS/h]/χ + k_s∫sgn(s)dt/χ − d̂/χ
-      derived: [ω̇* + w·e + (w·S + ΔS/h + k_s sgn(s))/k_p]/χ − d̂/χ
-    so S is one MAC of N combined weights, in a block format chosen at configure time so that the
-    int64 accumulator cannot overflow (|S_x| < 2^62 for history samples within ±1024 rad/s, the
-    range the history is saturated to). S_x keeps the MAC's
-    full precision: ΔS/h (the D^(1+β) term amplifies S by 1/h) is taken from it by a normalised
-    multiply; s uses its Q16 view. States: hist (N × Q16 e, newest first), S_prev (int64),
-    u1_x Q40 A.
+    Two Grünwald–Letnikov MACs over the last N samples of e, each operator with its own weights:
+    S = k_i D^(−α) e + k_d D^β e (the fractional part of s) and T = k_i D^(1−α) e + k_d D^(1+β) e
+    (the derivative terms of the paper's i_q*), so the paper's i_q* reads
+      printed: [ω̇* + (w + a)·k_p·e + w·S + T]/χ + k_s∫sgn(s)dt/χ − d̂/χ
+      derived: [ω̇* + w·e + (w·S + T + k_s sgn(s))/k_p]/χ − d̂/χ
+    A sample leaving the memory moves S and T by its own last weight, as the truncated sums do;
+    T is not the backward difference of S (which would carry −w_(N−1)·e_(k−N)/h, a kick of the
+    forgotten sample amplified by 1/h). Each MAC's weights are in a block format chosen at
+    configure time so that its int64 accumulator cannot overflow (|S_x|, |T_x| < 2^62 for
+    history samples within ±1024 rad/s, the range the history is saturated to); S_x and T_x keep
+    the MAC's full precision and are brought to currents by normalised multiplies; s uses S's
+    Q16 view. States: hist (N × Q16 e, newest first: a mirrored ring of 2N words, so the window
+    is always one contiguous slice), u1_x Q40 A.
     """
 
     name = "fractional"
-    STATE_FIELDS = (*FixedController.STATE_FIELDS, "S_prev", "u1_x")
-    STATE_INT64 = ("S_prev", "u1_x")
-    LAW_STATES = ("S_prev", "u1_x")
+    STATE_FIELDS = (*FixedController.STATE_FIELDS, "u1_x")
+    STATE_INT64 = ("u1_x",)
+    LAW_STATES = ("u1_x",)
     BUFFER_FIELDS = ("hist",)
 
     def _reset_law(self) -> None:
-        self.S_prev = 0
         self.u1_x = 0
-        self.hist = deque([0] * len(self.weights), maxlen=len(self.weights))
+        if not hasattr(self, "hist"):
+            self.hist = SampleRing(len(self.weights))
+            self._ws = weight_vector(self.weights)
+            self._wt = weight_vector(self.t_weights)
+        self.hist.reset()
 
     def step(self, wref_q16: int, w_q16: int, iq_q16: int, dwref_q12: int = 0) -> int:
-        (D, EH, SR, SH, KPM, KPR, KPS, EM, ER, ES, WSM, WSS, DSM, DSS, SWM, SWR, SWS,
+        (_, _, EH, SR, SH, KPM, KPR, KPS, EM, ER, ES, WSM, WSS, TSM, TSS, SWM, SWR, SWS,
          PHI, IPM, IPR, IPS, DM, DR, DS) = self._k  # fmt: skip
         e, ff = self._front(wref_q16, w_q16, iq_q16)
-        hist = self.hist
         if e > EH:  # the history's range: ±1024 rad/s (the weights' Q is chosen for it)
-            hist.appendleft(EH)
+            x = EH
             self._sat("gl_input")
         elif e < -EH:
-            hist.appendleft(-EH)
+            x = -EH
             self._sat("gl_input")
         else:
-            hist.appendleft(e)
-        # the MAC loop of the C port (for j < N: acc += d[j]*hist[j]), int64 accumulator
-        Sx = sum(map(mul, D, hist))
-        dS = mul_norm(Sx - self.S_prev, DSM, DSS)  # ΔS/(h·χ) [Q16 A]
-        self.S_prev = Sx
+            x = e
+        hist = self.hist
+        hist.push(x)
+        win = hist.window()
+        Sx = mac(self._ws, win)  # Q(qd+16) rad/s
+        Tx = mac(self._wt, win)  # Q(qt+16) rad/s²
         S = self._s32((Sx + SR) >> SH, "gl")  # Q16 rad/s
         self.integ = S
         s = self._s32(((e * KPM + KPR) >> KPS) + S, "s")
@@ -430,7 +433,7 @@ class FixedFractional(FixedController):
             sw = 0
         # w·s as w·k_p·e + w·S from their exact parts (s itself is rounded to Q16)
         u = ((e * EM + ER) >> ES) + self._s32(mul_norm(Sx, WSM, WSS), "ws_term")
-        u = u + self._s32(dS, "ds_term") + ((dwref_q12 * DM + DR) >> DS)
+        u = u + self._s32(mul_norm(Tx, TSM, TSS), "ds_term") + ((dwref_q12 * DM + DR) >> DS)
         if self.flags["derived"]:
             u = u + ((sw * SWM + SWR) >> SWS)
         else:

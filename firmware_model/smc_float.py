@@ -18,7 +18,8 @@ shared with the fixed-point firmware so that the two differ only by rounding and
 from __future__ import annotations
 
 import math
-from collections import deque
+
+import numpy as np
 
 from firmware_model.laws import RPM_PER_RAD_S
 from firmware_model.params import Design
@@ -53,8 +54,20 @@ def power_term(x: float, b: float) -> float:
     return sgn(x) * (ax ** (1.0 + b) if ax >= 1.0 else ax ** (1.0 - b))
 
 
+#: The kinds of term a law's i_q* is made of (``FloatController.terms``): linear in e or ė
+#: (integer order), the fractional-order operators (linear too), continuous nonlinear terms
+#: (power laws, |s|^½), and the switching terms (sgn or sat of a surface, and their integrals).
+TERM_KINDS: tuple[str, ...] = ("linear", "fractional", "nonlinear", "switching")
+
+
+def _layer(x: float, phi: float) -> bool:
+    """Whether sat(x/φ) is on its linear part (|x| < φ, φ > 0): the switching acts as a gain."""
+    return phi > 0.0 and abs(x) < phi
+
+
 class FloatController:
-    """Common part: ESO, ė, anti-windup, output clamp, telemetry. Subclasses implement ``_law``."""
+    """Common part: ESO, ė, anti-windup, output clamp, telemetry. Subclasses implement ``_law``
+    and set ``terms`` (its output by TERM_KINDS) and ``in_layer``."""
 
     TELEMETRY_FIELDS = TELEMETRY_FIELDS
     TELEMETRY_SCALE = (1.0,) * len(TELEMETRY_FIELDS)
@@ -93,6 +106,10 @@ class FloatController:
         self.last_clamped = 0
         self.ed_prev = None  # speed of the previous sample for ė
         self.edot = 0.0
+        # the law's output by kind of term at the last step [A] (TERM_KINDS; the feed-forward
+        # ω̇*/χ − d̂/χ apart), and whether its switching function was inside its boundary layer
+        self.terms: dict[str, float] = dict.fromkeys(TERM_KINDS, 0.0)
+        self.in_layer = False
         self._reset_law()
 
     def _reset_law(self) -> None:
@@ -164,8 +181,11 @@ class FloatConventional(FloatController):
         s = e
         self.s = s
         eu, su = e * U, s * U
-        reach = g["eps"] * abs(eu) ** g["a"] * sgn_phi(su, g["phi"]) + g["k"] * power_term(su, g["b"])
-        return (dwref + reach / U) / self.chi + ff
+        sw = g["eps"] * abs(eu) ** g["a"] * sgn_phi(su, g["phi"]) / (U * self.chi)
+        nl = g["k"] * power_term(su, g["b"]) / (U * self.chi)
+        self.terms = {"linear": 0.0, "fractional": 0.0, "nonlinear": nl, "switching": sw}
+        self.in_layer = _layer(su, g["phi"])
+        return dwref / self.chi + sw + nl + ff
 
 
 def integral_bound(d: Design) -> float:
@@ -194,8 +214,12 @@ class FloatIntegral(FloatController):
         s = e + self.integ
         self.s = s
         eu, su = e * U, s * U
-        reach = g["eps"] * abs(eu) ** g["a"] * sgn_phi(su, g["phi"]) + g["k"] * power_term(su, g["b"])
-        return (dwref + reach / U + g["lam"] * e) / self.chi + ff
+        sw = g["eps"] * abs(eu) ** g["a"] * sgn_phi(su, g["phi"]) / (U * self.chi)
+        nl = g["k"] * power_term(su, g["b"]) / (U * self.chi)
+        lin = g["lam"] * e / self.chi
+        self.terms = {"linear": lin, "fractional": 0.0, "nonlinear": nl, "switching": sw}
+        self.in_layer = _layer(su, g["phi"])
+        return dwref / self.chi + sw + nl + lin + ff
 
 
 def terminal_phi(e_u: float, alpha: float, delta_e: float, printed: bool) -> float:
@@ -218,48 +242,53 @@ class FloatTerminal(FloatController):
         self.s = s
         if self._may_integrate(sgn(s)):
             self.u1 = self._bounded(self.u1 + sgn(s) * g["k"] * self.Ts / self.chi, self.i_max)
-        return g["c"] * ph / (U * self.chi) + self.u1 + ff
+        nl = g["c"] * ph / (U * self.chi)
+        self.terms = {"linear": 0.0, "fractional": 0.0, "nonlinear": nl, "switching": self.u1}
+        self.in_layer = abs(e * U) < g["delta_e"]  # sat(e) on its linear part: c|e|^α·e/Δe
+        return nl + self.u1 + ff
 
 
 class FloatFractional(FloatController):
-    """FOSMC: s = k_p e + k_i D^(−α) e + k_d D^β e, ṡ = −w s − k_s sgn(s); the paper's i_q*."""
+    """FOSMC: s = k_p e + k_i D^(−α) e + k_d D^β e, ṡ = −w s − k_s sgn(s); the paper's i_q*. Each
+    of D^(−α), D^β, D^(1−α), D^(1+β) is its own Grünwald–Letnikov sum over the last N samples."""
 
     def _reset_law(self):
         g = self.g
         n = int(g["memory"])
-        self.wm = gl_weights(-g["alpha"], n)
-        self.wb = gl_weights(g["beta"], n)
-        self.hist: deque[float] = deque([0.0] * n, maxlen=n)
-        self.Dm_prev = 0.0
-        self.Db_prev = 0.0
+        h = self.Ts
+        self.wm = h ** g["alpha"] * np.array(gl_weights(-g["alpha"], n))
+        self.wb = h ** -g["beta"] * np.array(gl_weights(g["beta"], n))
+        self.wm1 = h ** (g["alpha"] - 1.0) * np.array(gl_weights(1.0 - g["alpha"], n))
+        self.wb1 = h ** (-1.0 - g["beta"]) * np.array(gl_weights(1.0 + g["beta"], n))
+        self.hist = np.zeros(2 * n)  # mirrored ring: hist[p:p + n] is the window, newest first
+        self.head = 0
 
     def _law(self, e, w, iq, dwref, ff):
-        g, h = self.g, self.Ts
-        self.hist.appendleft(e)
-        Dm = h ** g["alpha"] * math.fsum(a * x for a, x in zip(self.wm, self.hist, strict=True))
-        Db = h ** -g["beta"] * math.fsum(a * x for a, x in zip(self.wb, self.hist, strict=True))
-        Dm1 = (Dm - self.Dm_prev) / h  # D^(1−α) e
-        Db1 = (Db - self.Db_prev) / h  # D^(1+β) e
-        self.Dm_prev, self.Db_prev = Dm, Db
+        g = self.g
+        n = len(self.wm)
+        p = self.head = (self.head - 1) % n
+        self.hist[p] = self.hist[p + n] = e
+        win = self.hist[p : p + n]
+        Dm, Db = float(self.wm @ win), float(self.wb @ win)  # D^(−α) e, D^β e
+        Dm1, Db1 = float(self.wm1 @ win), float(self.wb1 @ win)  # D^(1−α) e, D^(1+β) e
         s = g["kp"] * e + g["ki"] * Dm + g["kd"] * Db
         self.s = s
         self.integ = g["ki"] * Dm + g["kd"] * Db  # S, the fractional part of s
         sw = sgn_phi(s, g["phi"])
+        self.in_layer = _layer(s, g["phi"])
         chi = self.chi
+        S, T = g["ki"] * Dm + g["kd"] * Db, g["ki"] * Dm1 + g["kd"] * Db1
         if g["form"] == "derived":
-            return (dwref + (g["w"] * s + g["ki"] * Dm1 + g["kd"] * Db1 + g["ks"] * sw) / g["kp"]) / chi + ff
+            kp = g["kp"]
+            self.terms = {"linear": g["w"] * e / chi, "fractional": (g["w"] * S + T) / (kp * chi),
+                          "nonlinear": 0.0, "switching": g["ks"] * sw / (kp * chi)}  # fmt: skip
+            return dwref / chi + sum(self.terms.values()) + ff
         a = self.design.motor["B"] / self.design.motor["J"]
         if self._may_integrate(sw):
             self.u1 = self._bounded(self.u1 + g["ks"] * self.Ts / chi * sw, self.i_max)
-        law = (
-            dwref
-            + g["w"] * g["ki"] * Dm
-            + g["w"] * g["kd"] * Db
-            + (g["w"] + a) * g["kp"] * e
-            + g["ki"] * Dm1
-            + g["kd"] * Db1
-        )
-        return law / chi + self.u1 + ff
+        self.terms = {"linear": (g["w"] + a) * g["kp"] * e / chi, "fractional": (g["w"] * S + T) / chi,
+                      "nonlinear": 0.0, "switching": self.u1}  # fmt: skip
+        return dwref / chi + sum(self.terms.values()) + ff
 
 
 class FloatAdaptive(FloatController):
@@ -283,6 +312,8 @@ class FloatAdaptive(FloatController):
         sw = sgn_phi(sigma, g["phi"])
         if self._may_integrate(sw):
             self.u1 = self._bounded(self.u1 + self.gain * self.Ts / self.chi * sw, self.i_max)
+        self.terms = {"linear": g["c"] * e / self.chi, "fractional": 0.0, "nonlinear": 0.0, "switching": self.u1}
+        self.in_layer = _layer(sigma, g["phi"])
         return (dwref + g["c"] * e) / self.chi + self.u1 + ff
 
 
@@ -320,6 +351,10 @@ class FloatSuperTwisting(FloatController):
         root = U * s / math.sqrt(g["phi"]) if abs(s) < phi else math.sqrt(abs(s * U)) * sgn(s)
         u = u_eq + g["k1"] * root + self.u1
         self.integ = u
+        # i_q* is the integral of u: its terms are u's, per sample (A per sample)
+        self.terms = {"linear": self.Ts * u_eq, "fractional": 0.0, "nonlinear": self.Ts * g["k1"] * root,
+                      "switching": self.Ts * self.u1}  # fmt: skip
+        self.in_layer = abs(s) < phi
         return self.iq_last + self.Ts * u
 
 

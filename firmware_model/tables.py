@@ -111,13 +111,16 @@ ACC_BITS = 63  # a signed int64 accumulator
 SAMPLE_BITS = 31  # |e| < 2^31 (an int32 sample)
 
 
-def block_weights(weights: list[float], acc_bits: int = ACC_BITS, sample_bits: int = SAMPLE_BITS) -> tuple[Table, int]:
+def block_weights(weights: list[float], acc_bits: int = ACC_BITS, sample_bits: int = SAMPLE_BITS,
+                  min_q: int = 0) -> tuple[Table, int]:  # fmt: skip
     """Quantise real weights into one Q format chosen for the whole block (block floating point).
 
     Q is the largest shift with max|w|·2^Q < 2^30 (each product w·e of an int32 sample fits
     int64 with room) and Σ|w|·2^Q ≤ 2^(acc_bits − sample_bits): the MAC of samples below
     2^sample_bits then stays below 2^acc_bits whatever they are (acc_bits = 62 leaves room for the
-    difference of two sums). Returns (Table of round(w·2^Q), Q).
+    difference of two sums). Q may go down to ``min_q`` (negative: weights larger than 2^30 are
+    held as multiples of 2^−Q; a block whose result is taken by a normalised multiply needs no
+    fraction bits). Returns (Table of round(w·2^Q), Q).
     """
     top = max((abs(x) for x in weights), default=0.0)
     total = math.fsum(abs(x) for x in weights)
@@ -125,7 +128,7 @@ def block_weights(weights: list[float], acc_bits: int = ACC_BITS, sample_bits: i
         return Table(0 for _ in weights), 30
     budget = acc_bits - sample_bits
     q = min(29 - math.floor(math.log2(top)), budget - math.ceil(math.log2(total)), 62)
-    while q > 0 and (max(abs(round(x * 2.0**q)) for x in weights) >= 1 << 30 or
-                     sum(abs(round(x * 2.0**q)) for x in weights) > 1 << budget):
+    while q > min_q and (max(abs(round(x * 2.0**q)) for x in weights) >= 1 << 30 or
+                         sum(abs(round(x * 2.0**q)) for x in weights) > 1 << budget):
         q -= 1  # fmt: skip
     return Table(round(x * 2.0**q) for x in weights), q

@@ -29,6 +29,17 @@ Conventions (also written into the dict under ``"conventions"``):
   window [t_j, t_(j+1) or end): dip = max of e·sign(ΔT_j) (a braking load makes w fall), its
   time after t_j, and recovery time = (last time |e| is outside the same ±2 % band inside the
   window) - t_j; 0 if it never left, ``None`` if it is still outside at the window's end;
+* the signed excursions of load step j in the same window: ``exc_pos`` = max(e) and ``exc_neg``
+  = min(e) [rad/s, r/min], each with its time after t_j [s], not floored (exc_pos < 0 when e
+  never goes positive). A braking load (ΔT_j > 0) makes e positive: the paper's "+4.70 near
+  0.219 s and -5.19 near 0.650 s" are exc_pos of its first load step and exc_neg of its second;
+* the excursion bound of load step j (when ``drive`` gives Vdc and ``motor`` R and L): the
+  lower bound of :func:`emulator.analysis.excursion_bound.excursion_bound` on the excursion
+  e·sign(ΔT_j) that no causal controller under the tick contract can go below (the sample delay,
+  then the inverter's voltage slew at ±Imax), with Ts = t[1] - t[0], the first sample strictly
+  after t_j, w0 = w_ref at the step, i_q0 = (T_(j-1) + B·w0)/kt and the window's end. It bounds
+  the continuous excursion: the sampled dip can sit below it by at most its
+  ``sampling_margin`` (kt·σ·Ts²/(8J));
 * lower bound: the time-optimal response to the step. With iq = sign(Δ)·Imax from the step on,
   ``J dω/dt = sign(Δ)·1.5·p·ψf·Imax - B·ω - T_L0`` (T_L0 = load torque at the step), solved
   analytically (exponential, or a ramp when B = 0) from ω(step_time) = w(step_time) until ω
@@ -45,6 +56,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from emulator.analysis.excursion_bound import excursion_bound
 
 RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 BAND = 0.02  # settling / recovery band, fraction of |step size|
@@ -251,6 +264,13 @@ CONVENTIONS = {
     "chattering": "total variation sum |iq*[k+1] - iq*[k]|",
     "recovery": "after load step j: last time |e| is outside the 2 % band before the next load "
     "step (or end) - t_j; 0 = never left, null = not back by then",
+    "excursions": "after load step j, over [t_j, next load step or end): exc_pos = max(e), exc_neg = "
+    "min(e) (signed, not floored), each with its time after t_j; a braking load makes e positive",
+    "excursion_bound": "after load step j: the smallest excursion e*sign(dT_j) any causal controller "
+    "can have: full deficit until the first command that saw the step acts (first sample after t_j "
+    "+ Ts), the current rising meanwhile only by the lost back-EMF, then at the voltage slew "
+    "(Vdc/sqrt(3) - R iq0 - p w psi_f)/L towards +-Imax; continuous-time (a sample may sit below it "
+    "by sampling_margin)",
     "bound": "time-optimal step response: iq = sign(step)*Imax until w reaches w_target "
     "(J dw/dt = 1.5 p psi_f Imax - B w - T_L0, analytic), then held; ignores current "
     "loop, voltage limit and delays, so no controller beats it",
@@ -319,6 +339,7 @@ def compute_metrics(
     motor: dict,
     i_max: float,
     step_time: float | None = None,
+    drive: dict | None = None,
 ) -> dict[str, Any]:
     """Benchmark indices of one run (see the module docstring for every definition).
 
@@ -327,9 +348,12 @@ def compute_metrics(
         w_ref, w: reference and actual mechanical speed [rad/s].
         iq_ref: current command iq* [A].
         load_steps: (t [s], new load torque [N·m]) of each step, in time order.
-        motor: dict with p, psi_f [Wb], J [kg·m²], B [N·m·s] (R, L ignored).
+        motor: dict with p, psi_f [Wb], J [kg·m²], B [N·m·s]; R [Ω] and L [H] for the
+            excursion bound.
         i_max: current command limit [A].
         step_time: time of the reference step [s] (default: see module docstring).
+        drive: dict with Vdc [V] (other keys ignored); with motor R and L it adds each load
+            step's excursion bound. The control period is t[1] - t[0].
 
     Returns:
         JSON-serialisable dict: "conventions", "step", "tracking", "full_run", "current",
@@ -348,6 +372,7 @@ def compute_metrics(
     if not (i_max > 0):
         raise MetricsError(f"compute_metrics: i_max must be > 0, got {i_max}")
     loads = sorted((float(a), float(b)) for a, b in load_steps)
+    plant = _plant(motor, drive, kt, J, B, i_max)
     e = w_ref - w
     sw = find_step(t, w_ref, w, loads, step_time)
     step = {
@@ -372,7 +397,7 @@ def compute_metrics(
         "tracking": _tracking(sw, t, e, w, b_idx, b_times),
         "full_run": full_run,
         "current": _current(t, iq, last, i_max),
-        "load_steps": [_load_step(j, loads, t, e, w_ref, sw.band) for j in range(len(loads))],
+        "load_steps": [_load_step(j, loads, t, e, w_ref, sw.band, plant) for j in range(len(loads))],
         "bound": bound,
     }
 
@@ -446,9 +471,24 @@ def _current(t: np.ndarray, iq: np.ndarray, last: np.ndarray, i_max: float) -> d
     }
 
 
+def _plant(
+    motor: dict, drive: dict | None, kt: float, J: float, B: float, i_max: float
+) -> dict[str, float] | None:
+    """The motor and drive numbers the excursion bound needs, or None when ``drive`` or R, L are missing."""
+    if drive is None or "Vdc" not in drive or "R" not in motor or "L" not in motor:
+        return None
+    plant = {"kt": kt, "J": J, "B": B, "i_max": i_max, "R": float(motor["R"]), "L": float(motor["L"]),
+             "p": float(motor["p"]), "psi_f": float(motor["psi_f"]), "Vdc": float(drive["Vdc"])}  # fmt: skip
+    if not (plant["R"] >= 0 and plant["L"] > 0 and plant["Vdc"] > 0):
+        raise MetricsError(f"compute_metrics: need R >= 0, L > 0, Vdc > 0 (got R={plant['R']}, "
+                           f"L={plant['L']}, Vdc={plant['Vdc']})")  # fmt: skip
+    return plant
+
+
 def _load_step(j: int, loads: list[tuple[float, float]], t: np.ndarray, e: np.ndarray, w_ref: np.ndarray,
-               band: float) -> dict[str, Any]:  # fmt: skip
-    """Load step j: its dip, when, and the recovery into the band."""
+               band: float, plant: dict[str, float] | None = None) -> dict[str, Any]:  # fmt: skip
+    """Load step j: its dip, when, the recovery into the band, its signed excursions and (with
+    ``plant``) the excursion's lower bound."""
     tl, tq = loads[j]
     d_tq = tq - (loads[j - 1][1] if j else 0.0)
     t_next = loads[j + 1][0] if j + 1 < len(loads) else float("inf")
@@ -464,6 +504,7 @@ def _load_step(j: int, loads: list[tuple[float, float]], t: np.ndarray, e: np.nd
     ref_here = float(w_ref[m][0])
     b = band if band > 0 else BAND * abs(ref_here)
     settled, t_exit = _last_exit(tj, np.abs(ej), b)
+    kp, kn = int(np.argmax(ej)), int(np.argmin(ej))
     entry.update({
         "dip_rad_s": _q(dip, "rad/s"),
         "dip_rpm": _q(dip * RAD_S_TO_RPM, "r/min"),
@@ -471,5 +512,55 @@ def _load_step(j: int, loads: list[tuple[float, float]], t: np.ndarray, e: np.nd
         "time_of_dip": _q(float(tj[k] - tl), "s"),
         "recovery_time": _q((0.0 if t_exit is None else t_exit - tl) if settled else None, "s"),
         "band_rad_s": _q(b, "rad/s"),
+        "exc_pos_rad_s": _q(float(ej[kp]), "rad/s"),
+        "exc_pos_rpm": _q(float(ej[kp]) * RAD_S_TO_RPM, "r/min"),
+        "exc_pos_time": _q(float(tj[kp] - tl), "s"),
+        "exc_neg_rad_s": _q(float(ej[kn]), "rad/s"),
+        "exc_neg_rpm": _q(float(ej[kn]) * RAD_S_TO_RPM, "r/min"),
+        "exc_neg_time": _q(float(tj[kn] - tl), "s"),
     })  # fmt: skip
+    if plant is not None:
+        entry.update(_excursion_bound(d_tq, tq - d_tq, tl, t_next, t, ref_here, dip, plant))
     return entry
+
+
+def _excursion_bound(d_tq: float, t_prev: float, tl: float, t_next: float, t: np.ndarray, w0: float, dip: float,
+                     plant: dict[str, float]) -> dict[str, Any]:  # fmt: skip
+    """The excursion bound's entries of one load step: rad/s and r/min, each with its delay and slew
+    parts, the dip's ratio to it, its sampling margin, t_act [s] and tau_r [s] (null: the current
+    cannot cancel the load), and whether the window ended before the deficit closed."""
+    Ts = float(t[1] - t[0])
+    after = np.flatnonzero(t > tl + 1e-9 * Ts)  # the first sample strictly after t_j (on a sample: the next)
+    if after.size == 0:
+        return {}
+    pl = plant
+    r = excursion_bound(
+        d_tq,
+        J=pl["J"],
+        B=pl["B"],
+        kt=pl["kt"],
+        R=pl["R"],
+        L=pl["L"],
+        p=pl["p"],
+        psi_f=pl["psi_f"],
+        Vdc=pl["Vdc"],
+        i_max=pl["i_max"],
+        i_q0=(t_prev + pl["B"] * w0) / pl["kt"],
+        w0=w0,
+        Ts=Ts,
+        t_step=tl,
+        t_first_sample_after=float(t[after[0]]),
+        t_window_end=min(t_next, float(t[-1])),
+    )
+    X = r["bound_rad_s"]
+    ratio = dip / X if math.isfinite(X) and X > 0 else None
+    more = {"t_act": r["t_act"], "tau_r": r["tau_r"]}
+    return {
+        "excursion_bound_window_limited": bool(r["window_limited"]),
+        "excursion_bound_rad_s": _q(X, "rad/s", ratio=ratio, delay_part=r["delay_part_rad_s"],
+                                    slew_part=r["slew_part_rad_s"],
+                                    sampling_margin=r["sampling_margin_rad_s"], **more),
+        "excursion_bound_rpm": _q(r["bound_rpm"], "r/min", ratio=ratio, delay_part=r["delay_part_rpm"],
+                                  slew_part=r["slew_part_rpm"],
+                                  sampling_margin=r["sampling_margin_rad_s"] * RAD_S_TO_RPM, **more),
+    }  # fmt: skip

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from emulator.bench.matrix import RPM, CaseResult
 from emulator.bench.paper import INDICES, PRINTED_INDICES, TABLE_ORDER
+from emulator.study.cases import RPM, CaseResult
 from firmware_model import PAPER_NAMES
 
 COLORS = {"conventional": "#1f77b4", "integral": "#ff7f0e", "terminal": "#2ca02c", "fractional": "#d62728",
@@ -188,3 +188,64 @@ def scenario_figures(results: list[CaseResult], scenario: str, out: Path) -> lis
     """Every figure of one scenario: speed with its zooms, iq*, radar, index bars."""
     paths = [figure(results, scenario, out, w) for w, _ in FIGURES]
     return [p for p in paths if p is not None]
+
+
+def controller_figure(results: list[CaseResult], controller: str, path: Path) -> Path:
+    """The paper's per-controller layout: (a) without, (b) with the load disturbance, the rotor
+    speed over each gain set (top) and the current command (bottom)."""
+    plt = _plt()
+    scens = [s for s in ("paper_nodist", "paper_dist") if any(r.case.scenario_name == s for r in results)]
+    fig, axes = plt.subplots(2, len(scens), figsize=(7.0 * len(scens), 6.4), squeeze=False, sharex="col")
+    styles = {"paper": "-", "tuned": "-"}
+    for col, s in enumerate(scens):
+        rs = [r for r in results if r.case.scenario_name == s and r.case.controller == controller]
+        for i, r in enumerate(rs):
+            sig = r.signals
+            alpha = 1.0 if i == 0 else 0.7
+            axes[0][col].plot(sig["t"], sig["w"] * RPM, styles.get(r.case.gains, "-"), lw=1.1, alpha=alpha,
+                              color=COLORS[controller] if i == 0 else "0.35", label=f"{r.case.gains} gains")  # fmt: skip
+            axes[1][col].plot(sig["t"], sig["iq_ref"], lw=0.9, alpha=alpha,
+                              color=COLORS[controller] if i == 0 else "0.35", label=f"{r.case.gains} gains")  # fmt: skip
+        if rs:
+            axes[0][col].plot(rs[0].signals["t"], rs[0].signals["w_ref"] * RPM, "k--", lw=0.8, label="reference")
+        axes[0][col].set_title(f"({'ab'[col]}) {'without' if s == 'paper_nodist' else 'with'} the load disturbance ({s})")
+        axes[0][col].set_ylabel("rotor speed [r/min]")
+        axes[1][col].set_ylabel("iq* [A]")
+        axes[1][col].set_xlabel("t [s]")
+        for ax in axes[:, col]:
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"{PAPER_NAMES[controller]}: rotor speed and control effort", fontsize=12)
+    return _save(fig, path, top_in=0.7, bottom_in=0.55, left=0.07, wspace=0.2, hspace=0.25)
+
+
+def sliding_figure(results: list[CaseResult], scenario: str, path: Path, window_s: float = 0.06) -> Path:
+    """Reaching and sliding, per law (a column) over the first ``window_s`` after the step: the
+    surface s(t) over its largest |s| with the reaching time (the first time it is within 2 % of
+    that or changes sign) marked (top), and the phase portrait ė against e in r/min (bottom), each
+    gain set a line."""
+    plt = _plt()
+    names = [c for c, _ in TABLE_ORDER if any(r.case.controller == c and r.case.scenario_name == scenario for r in results)]
+    fig, axes = plt.subplots(2, len(names), figsize=(3.3 * len(names), 6.6), squeeze=False)
+    for col, n in enumerate(names):
+        for r in (x for x in results if x.case.controller == n and x.case.scenario_name == scenario):
+            sig = r.signals
+            sel = sig["t"] <= window_s
+            t, s, e = sig["t"][sel], sig["s"][sel].astype(np.float64), sig["e"][sel].astype(np.float64) * RPM
+            peak = float(np.max(np.abs(s))) or 1.0
+            line = axes[0][col].plot(t * 1e3, s / peak, lw=1.0, label=f"{r.case.gains}")
+            tr = r.metrics.get("reach_time_s")
+            if tr is not None and tr <= window_s:
+                axes[0][col].axvline(tr * 1e3, color=line[0].get_color(), ls=":", lw=1.0)
+            edot = np.gradient(e, t) * 1e-3 if len(t) > 2 else np.zeros_like(e)  # r/min per ms
+            axes[1][col].plot(e, edot, lw=0.8, color=line[0].get_color(), label=f"{r.case.gains}")
+        axes[0][col].set_title(f"{PAPER_NAMES[n]}: s / max|s|", fontsize=10)
+        axes[0][col].set_xlabel("t [ms]")
+        axes[1][col].set_xlabel("e [r/min]")
+        for ax in axes[:, col]:
+            ax.grid(alpha=0.3)
+    axes[1][0].set_ylabel("ė [r/min per ms]")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{scenario}: reaching (dotted: reaching time) and the phase portrait, first {window_s * 1e3:g} ms",
+                 fontsize=11)  # fmt: skip
+    return _save(fig, path, top_in=0.6, bottom_in=0.55, left=0.05, wspace=0.35, hspace=0.35)

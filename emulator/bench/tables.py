@@ -6,26 +6,42 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from emulator.bench.paper import INDICES, PRINTED_INDICES, PRINTED_SPECS, TABLE_ORDER
+from emulator.analysis.numbers import sig
+from emulator.bench.claims import load_steps, row_value
+from emulator.bench.paper import (
+    INDICES,
+    PRINTED_EXCURSIONS,
+    PRINTED_INDICES,
+    PRINTED_SPECS,
+    TABLE_ORDER,
+    Printed,
+)
 from firmware_model import PAPER_NAMES
 
 
 def fmt(v: Any, digits: int = 4) -> str:
-    """A number with ``digits`` significant digits (–: none)."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+    """One of our numbers with ``digits`` significant digits (–: none); a printed value of the
+    paper (a ``Printed``) or a string as it is."""
+    return str(v) if isinstance(v, Printed) else sig(v, digits)
+
+
+def signed(v: Any, digits: int = 4) -> str:
+    """One of our numbers with its sign always shown ("+4.812", "-5.3"); a printed value as printed."""
+    if isinstance(v, (str, Printed)) or v is None or not math.isfinite(v):
+        return fmt(v, digits)
+    return f"{v:+.{digits}g}"
+
+
+def secs(v: Any, digits: int = 4) -> str:
+    """A time [s] with its unit: ours with ``digits`` significant digits, a printed value as printed
+    ("never": not reached before the end of the run; –: none)."""
+    if v is None:
         return "–"
     if isinstance(v, str):
         return v
-    if v == 0:
-        return "0"
-    return f"{v:.{digits}g}"
-
-
-def ms(v: Any) -> str:
-    """Seconds as milliseconds (–: none; "never": the text's "does not re-enter the band")."""
-    if isinstance(v, str):
-        return v
-    return "–" if v is None else f"{v * 1e3:.3g} ms"
+    if isinstance(v, float) and math.isinf(v):
+        return "never"
+    return f"{fmt(v, digits)} s"
 
 
 def _bold_min(cells: dict[str, float | None]) -> set[str]:
@@ -38,8 +54,9 @@ def _bold_min(cells: dict[str, float | None]) -> set[str]:
 
 def index_table(rows: dict[str, dict[str, Any]], scenario: str) -> str:
     """The paper's Table tab:perf_idx_{nodist,dist} as printed (its controller order, ISE, IAE,
-    ITSE, ITAE over the whole run in r/min units), each column ours beside the printed value, the
-    best of each in bold, and the physical lower bound as the last row. ``rows``: controller → row."""
+    ITSE, ITAE over the whole run in r/min units), each column ours (4 significant digits) beside
+    the printed value (its digits verbatim), the best of each in bold, and the physical lower bound
+    as the last row. ``rows``: controller → row."""
     printed = PRINTED_INDICES.get(scenario, {})
     head = "| Controller | " + " | ".join(f"{i} ours | {i} paper" for i in INDICES) + " |"
     lines = [head, "|---|" + "---:|" * (2 * len(INDICES))]
@@ -63,62 +80,125 @@ def index_table(rows: dict[str, dict[str, Any]], scenario: str) -> str:
     return "\n".join(lines)
 
 
+def _excursions_ours(r: dict[str, Any], j: int) -> str:
+    """Our signed excursions of e after load step j at their times [s from the start], the bound
+    no causal loop beats, and the recovery; the unsigned dip where the excursions are not measured."""
+    pre = f"load_step{j}"
+    rec = f"recovery {secs(row_value(r, pre + '.recovery_s'))}"
+    if f"{pre}.exc_pos_rpm" not in r and f"{pre}.exc_neg_rpm" not in r:
+        return f"dip {fmt(r.get(pre + '.dip_rpm'))}; {rec}"
+    t0 = r.get(f"{pre}.t_s") or 0.0
+    parts = []
+    for side in ("pos", "neg"):
+        v, t = r.get(f"{pre}.exc_{side}_rpm"), r.get(f"{pre}.exc_{side}_t_s")
+        if v is not None:
+            parts.append(signed(v) + ("" if t is None else f" at {fmt(t0 + t)} s"))
+    bound = r.get(f"{pre}.exc_bound_rpm")
+    tail = "" if bound is None else f" (bound {fmt(bound)})"
+    return f"{', '.join(parts) or '–'}{tail}; {rec}"
+
+
+def _excursions_paper(ctrl: str, j: int) -> str:
+    xs = [x for x in PRINTED_EXCURSIONS.get(ctrl, ()) if x.step == j]
+    return (
+        ", ".join(f"{x.e_rpm}" + (f" at {x.t_s} s" if x.t_s is not None else " (at the step)") for x in xs)
+        or "–"
+    )
+
+
 def spec_table(rows: dict[str, dict[str, Any]], scenario: str) -> str:
-    """The time-domain figures the paper quotes in its text, ours beside them (ours | paper):
-    rise 10–90 %, 2 % settling (step window; for the disturbed case also over the whole run, as
-    its text measures it), overshoot, steady-state error [r/min], each load step's dip and recovery."""
+    """The time-domain figures the paper quotes in its text, ours beside them (ours \\| paper):
+    rise 10–90 %, 2 % settling and overshoot over the step window and over the whole run (the
+    paper's text measures the disturbed case over the whole run), steady-state error [r/min], and
+    after each load step the signed excursions of e = ω* − ω [r/min] at their times [s], the
+    excursion bound and the recovery. Ours with 4 significant digits, the paper's as printed."""
     printed = PRINTED_SPECS.get(scenario, {})
-    nsteps = max((int(k.split(".")[0][9:]) for r in rows.values() for k in r if k.startswith("load_step")
-                  and k.endswith(".dip_rpm")), default=0)  # fmt: skip
-    head = ["Controller", "rise", "settling (step)", "settling (whole run)", "overshoot", "ss error [r/min]"]
-    head += [f"load step {j + 1}: dip [r/min] / recovery" for j in range(nsteps)]
+    steps = sorted({j for r in rows.values() for j in load_steps(r)})
+    head = [
+        "Controller",
+        "rise",
+        "settling (step)",
+        "settling (whole run)",
+        "overshoot (step) [%]",
+        "overshoot (whole run) [%]",
+        "ss error [r/min]",
+    ]
+    head += [f"load step {j}: e [r/min] at t; recovery" for j in steps]
     lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    nodist = scenario == "paper_nodist"
     for ctrl, _label in TABLE_ORDER:
         r = rows.get(ctrl)
         if r is None:
             continue
         p = printed.get(ctrl, {})
-        whole = p.get("settling") if scenario != "paper_nodist" else None
+        step_p = p if nodist else {}  # the paper's figures over the step window: the no-load case
+        whole_p = {} if nodist else p  # and over the whole run: the disturbed case
         cells = [
-            f"{ms(r.get('rise_time_s'))} \\| {ms(p.get('rise'))}",
-            f"{ms(r.get('settling_time_s'))} \\| {ms(p.get('settling')) if scenario == 'paper_nodist' else '–'}",
-            f"{ms(r.get('settling_whole_run_s')) if r.get('settling_whole_run_s') is not None else 'never'} \\| {ms(whole)}",
-            f"{fmt(r.get('overshoot_pct'), 3)} % \\| {fmt(p.get('overshoot'), 3)}" + (" %" if p.get("overshoot") is not None else ""),
-            f"{fmt(r.get('ess_rpm'), 3)} \\| {fmt(p.get('ess'), 3)}",
-        ]  # fmt: skip
-        for j in range(nsteps):
-            pre = f"load_step{j + 1}"
-            pt = p.get("dip_0.2" if j == 0 else "dip_0.6")
-            cells.append(f"{fmt(r.get(pre + '.dip_rpm'), 3)} / {ms(r.get(pre + '.recovery_s'))} \\| {fmt(pt, 3)}")
+            f"{secs(row_value(r, 'rise_time_s'))} \\| {secs(p.get('rise'))}",
+            f"{secs(row_value(r, 'settling_time_s'))} \\| {secs(step_p.get('settling'))}",
+            f"{secs(row_value(r, 'settling_whole_run_s'))} \\| {secs(whole_p.get('settling'))}",
+            f"{fmt(r.get('overshoot_pct'))} \\| {fmt(step_p.get('overshoot'))}",
+            f"{fmt(r.get('overshoot_whole_run_pct'))} \\| {fmt(whole_p.get('overshoot'))}",
+            f"{signed(r.get('ess_rpm'))} \\| {fmt(p.get('ess'))}",
+        ]
+        cells += [f"{_excursions_ours(r, j)} \\| {_excursions_paper(ctrl, j)}" for j in steps]
         lines.append(f"| {PAPER_NAMES[ctrl]} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append("Each cell: ours \\| the paper's text (– where it gives none).")
+    lines.append(
+        "Each cell: ours \\| the paper's text (– where it gives none). Excursions are signed (e > 0: "
+        "the speed below the reference), at times from the start of the run."
+    )
     return "\n".join(lines)
+
+
+CHATTER = (
+    ("chatter.run.hf_rms_A", "chattering RMS, run [A]"),
+    ("chatter.transient.hf_rms_A", "chattering RMS, transient [A]"),
+    ("chatter.steady.hf_rms_A", "chattering RMS, steady [A]"),
+    ("chatter.run.tv_excess_A", "excess total variation [A]"),
+)
 
 
 def effort_table(rows: dict[str, dict[str, Any]]) -> str:
     """Control effort and chattering of iq*: peak and RMS |iq*|, total variation, the steady-state
     ripple (peak-to-peak over the last 50 ms before each load step and of the run), the share of
-    samples at the ±Imax limit."""
-    head = ["Controller", "peak \\|iq*\\| [A]", "RMS iq* [A]", "total variation [A]", "ripple p-p [A]", "at ±Imax"]
+    samples at the ±Imax limit, and where the rows hold them the chattering figures (RMS of iq*
+    minus its 2 ms running median over the run, the transient and the steady state; the total
+    variation beyond the net change)."""
+    chatter = [(k, label) for k, label in CHATTER if any(k in r for r in rows.values())]
+    head = [
+        "Controller",
+        "peak \\|iq*\\| [A]",
+        "RMS iq* [A]",
+        "total variation [A]",
+        "ripple p-p [A]",
+        "at ±Imax",
+    ]
+    head += [label for _, label in chatter]
     lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for ctrl, _label in TABLE_ORDER:
         r = rows.get(ctrl)
         if r is None:
             continue
         share = r.get("iq_at_limit_share")
+        extra = "".join(f" {fmt(r.get(k))} |" for k, _ in chatter)
         lines.append(
             f"| {PAPER_NAMES[ctrl]} | {fmt(r.get('iq_peak_A'), 3)} | {fmt(r.get('iq_rms_A'), 3)} | "
             f"{fmt(r.get('iq_tv_A'), 4)} | {fmt(r.get('iq_ripple_pp_A'), 3)} | "
-            f"{'–' if share is None else f'{100 * share:.2f} %'} |"
+            f"{'–' if share is None else f'{100 * share:.2f} %'} |{extra}"
         )
     return "\n".join(lines)
 
 
 def timing_table(rows: dict[str, dict[str, Any]]) -> str:
     """The real pair's timing beside its indices (``--realtime``)."""
-    head = ["Controller", "plant overruns", "late commands", "controller exec p50 / p99 [µs]",
-            "controller lateness p50 / p99 [µs]"]  # fmt: skip
+    head = [
+        "Controller",
+        "plant overruns",
+        "late commands",
+        "controller exec p50 / p99 [µs]",
+        "controller lateness p50 / p99 [µs]",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for ctrl, _label in TABLE_ORDER:
         r = rows.get(ctrl)

@@ -57,15 +57,16 @@ def test_measure_reports_measured_figures():
     assert 0.0 < res["us_median"] < 500.0  # loose sanity bound only (shared machine)
 
 
-def test_gl_memory_costs_exactly_one_mac_per_sample_of_memory():
+def test_gl_memory_costs_exactly_two_macs_per_sample_of_memory():
     n = int(default_gains("fractional")["memory"])
     # φ = 0: sgn(s) takes no multiply, so nothing else in the step depends on the memory's effect
     a = measure("fractional", steps=200, repeats=1, controller_cfg={"gains": {"phi": 0.0}})
     b = measure("fractional", steps=200, repeats=1, controller_cfg={"gains": {"phi": 0.0, "memory": n // 2}})
-    assert a["ops"]["mul"] - b["ops"]["mul"] == pytest.approx(n - n // 2, abs=1e-9)
-    assert a["ops"]["add"] - b["ops"]["add"] == pytest.approx(n - n // 2, abs=1e-9)
+    # one tap of S = k_i D^(−α)e + k_d D^β e and one of T = k_i D^(1−α)e + k_d D^(1+β)e per sample
+    assert a["ops"]["mul"] - b["ops"]["mul"] == pytest.approx(2 * (n - n // 2), abs=1e-9)
+    assert a["ops"]["add"] - b["ops"]["add"] == pytest.approx(2 * (n - n // 2), abs=1e-9)
     assert a["buffer_bytes"] == 4 * n and b["buffer_bytes"] == 4 * (n // 2)
-    assert a["table_bytes"] - b["table_bytes"] == 4 * (n - n // 2)  # the weights
+    assert a["table_bytes"] - b["table_bytes"] == 2 * 4 * (n - n // 2)  # the two weight tables
 
 
 def test_eso_costs_exactly_five_multiplies():

@@ -18,8 +18,9 @@ BANNED_CALLS = {"float", "round", "divmod", "pow", "complex"}
 BANNED_OPS = (ast.Div, ast.FloorDiv, ast.Mod, ast.Pow)
 
 
-def violations(source: str, filename: str = "<src>") -> list[str]:
-    """Every float, division, power, banned import or call in ``source``."""
+def violations(source: str, filename: str = "<src>", allowed: frozenset[str] = frozenset()) -> list[str]:
+    """Every float, division, power, banned import (but ``allowed``) or call in ``source``."""
+    banned = BANNED_MODULES - allowed
     out = []
     for node in ast.walk(ast.parse(source, filename)):
         where = f"{filename}:{getattr(node, 'lineno', '?')}"
@@ -28,8 +29,8 @@ def violations(source: str, filename: str = "<src>") -> list[str]:
         elif isinstance(node, (ast.BinOp, ast.AugAssign)) and isinstance(node.op, BANNED_OPS):
             out.append(f"{where}: operator {type(node.op).__name__}")
         elif isinstance(node, ast.Import):
-            out += [f"{where}: import {a.name}" for a in node.names if a.name.split(".")[0] in BANNED_MODULES]
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in BANNED_MODULES:
+            out += [f"{where}: import {a.name}" for a in node.names if a.name.split(".")[0] in banned]
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in banned:
             out.append(f"{where}: from {node.module} import")
         elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in BANNED_CALLS:
             out.append(f"{where}: call {node.func.id}()")
@@ -47,6 +48,31 @@ def test_scanner_catches_each_kind_of_violation():
 def test_runtime_module_is_integer_only(module):
     path = PKG / module
     assert violations(path.read_text(), str(path)) == []
+
+
+def test_the_mac_unit_is_integer_only_and_exact_at_its_limits():
+    """mac.py runs the GL MAC loop as an int64 numpy dot product: no float in it, and exact (no
+    wrap) for the block format's worst case: N = 10000 taps of |w| < 2^30 on |e| ≤ 2^26 − 1 with
+    Σ|w|·2^26 ≤ 2^62 (tables.block_weights)."""
+    import random
+
+    from firmware_model.mac import SampleRing, mac, weight_vector
+
+    path = PKG / "mac.py"
+    assert violations(path.read_text(), str(path), allowed=frozenset({"numpy"})) == []
+    rnd = random.Random(3)
+    n = 10000
+    w = [rnd.choice((-1, 1)) * ((1 << 36) // n) for _ in range(n)]  # Σ|w| = 2^36
+    e = [rnd.choice((-1, 1)) * ((1 << 26) - 1) for _ in range(n)]
+    ring = SampleRing(n)
+    for x in reversed(e):  # newest first in the window: e[0] is pushed last
+        ring.push(x)
+    assert list(ring) == e
+    exact = sum(a * b for a, b in zip(w, e, strict=True))
+    worst = sum(abs(a) * abs(b) for a, b in zip(w, e, strict=True))
+    assert worst < 1 << 62
+    assert mac(weight_vector(w), ring.window()) == exact
+    assert mac(weight_vector([abs(a) for a in w]), weight_vector([abs(b) for b in e])) == worst
 
 
 @pytest.mark.parametrize("gains", ["paper", "tuned"])

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import functools
 import math
-from collections import deque
 
 import numpy as np
 import pytest
@@ -56,10 +55,8 @@ def sync(fl, fx) -> None:
     elif n in ("terminal", "fractional", "adaptive"):
         fl.u1 = fx.u1_x * X
     if n == "fractional":
-        fl.hist = deque((v * LSB for v in fx.hist), maxlen=fx.hist.maxlen)
-        g = fl.g
-        fl.Dm_prev = TS ** g["alpha"] * math.fsum(a * x for a, x in zip(fl.wm, fl.hist, strict=True))
-        fl.Db_prev = TS ** -g["beta"] * math.fsum(a * x for a, x in zip(fl.wb, fl.hist, strict=True))
+        fl.hist = fx.hist.buf * LSB  # the same mirrored ring layout, in rad/s
+        fl.head = fx.hist.head
     elif n == "adaptive":
         fl.s_prev = fx.s_prev * 2.0**-12 if fx.s_started else None
         fl.gain = fx.gain_x * 2.0**-32 if fx.flags["rate"] else fl.gain

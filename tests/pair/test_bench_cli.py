@@ -36,7 +36,7 @@ def test_the_fast_lockstep_equals_run_lockstep_bit_for_bit(tmp_path, name, gains
 
 
 def _bench(out: Path, *more: str):
-    return cli("bench", "--duration", "0.25", "--out", str(out), "--quiet", *more, timeout=600)
+    return cli("bench", "--quick", "--duration", "0.25", "--out", str(out), "--quiet", *more, timeout=600)
 
 
 def test_a_short_bench_writes_its_whole_report_and_repeats_exactly(tmp_path):
@@ -62,11 +62,15 @@ def test_a_short_bench_writes_its_whole_report_and_repeats_exactly(tmp_path):
             img = mpimg.imread(a / f"{fig}_{s}.png")
             assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 400
     md = (a / "report.md").read_text()
-    for heading in ("## Findings", "## Integral indices", "## Time-domain specifications",
-                    "## Control effort and chattering", "## Cost per step", "## Figures"):
-        assert heading in md
+    for heading in ("## Summary", "## Assumptions and readings", "## Why our numbers differ", "## Findings",
+                    "## The paper's claims, computed", "## Integral indices", "## Time-domain specifications",
+                    "## Control effort and chattering", "## Held-out evaluation", "## Cost per step", "## Figures"):
+        assert heading in md, heading
+    pngs = sorted(p.name for p in a.glob("*.png"))
+    assert len(pngs) == 8 + 6 + 1  # per scenario four, per controller one, the sliding figure
     html = (a / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 8 and "<table>" in html and 'src="speed' not in html
+    assert html.count("data:image/png;base64,") == len(pngs) == md.count("![") and "<table>" in html
+    assert 'src="speed' not in html
     # Rerun's own reader: every run's speed is in comparison.rrd, under its scenario and gain set,
     # with one blueprint (a tab per scenario and gain set)
     from viz.rrd_read import blueprint_count, read_scalars
@@ -87,7 +91,7 @@ def test_a_short_bench_writes_its_whole_report_and_repeats_exactly(tmp_path):
 
 def test_a_realtime_bench_adds_the_pairs_timing(tmp_path):
     out = tmp_path / "rt"
-    p = cli("bench", "--realtime", "--controllers", "conventional", "--gains", "tuned", "--scenarios", "paper_dist",
+    p = cli("bench", "--realtime", "--quick", "--controllers", "conventional", "--gains", "tuned", "--scenarios", "paper_dist",
             "--duration", "0.3", "--out", str(out), "--quiet", "--no-recording", timeout=600)  # fmt: skip
     assert p.returncode == 0, p.stderr
     (run,) = json.loads((out / "results.json").read_text())["runs"]
@@ -105,6 +109,8 @@ def test_a_realtime_bench_adds_the_pairs_timing(tmp_path):
         (["--workers", "-1"], "--workers -1"),
         (["--duration", "0"], "--duration 0.0"),
         (["--scenarios", ","], "name at least one"),
+        (["--reps", "1"], "--reps 1: must be 2 or more"),
+        (["--scheduler", "nowhere"], "--scheduler nowhere"),
     ],
 )
 def test_bad_bench_input_is_one_line_and_writes_nothing(tmp_path, args, needle):

@@ -1,5 +1,5 @@
-"""The benchmark's runs: every controller × gain set × scenario, each one lockstep run (or a real
-pair with ``realtime``) reduced to its metrics, spread over worker processes.
+"""One case = one run reduced to its metrics row: the unit of work of the benchmark, the tunes
+and the sweeps (each a lockstep run on the loopback bus, or the real pair with ``bench --realtime``).
 
 One case = one run of the same node code and codecs as ``pmsm-hil run --lockstep``, stepped over
 the in-process ``loopback`` bus (bit for bit the same signals, a test says so). Its result holds
@@ -10,15 +10,22 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 RPM = 60.0 / (2.0 * math.pi)
-FIGURE_COLUMNS = ("t", "w", "w_ref", "iq_ref", "T_L", "e")
+FIGURE_COLUMNS = ("t", "w", "w_ref", "iq_ref", "T_L", "e", "s")
 STEADY_WINDOW_S = 0.05  # the steady-state windows: the last 50 ms before each load step and of the run
+
+
+NAMED_SETS = ("paper", "tuned")
+
+
+def gains_label(spec: str) -> str:
+    """What a gain set is called in a row: its name, or a gains file's stem."""
+    return spec if spec in NAMED_SETS else os.path.splitext(os.path.basename(spec))[0]
 
 
 @dataclass(frozen=True)
@@ -134,6 +141,11 @@ def flatten(m: dict[str, Any], eff: dict[str, Any], t: np.ndarray, e: np.ndarray
         row[f"{p}.dip_rpm"] = _v(ls["dip_rpm"])
         row[f"{p}.dip_rad_s"] = _v(ls["dip_rad_s"])
         row[f"{p}.recovery_s"] = _v(ls["recovery_time"])
+        row[f"{p}.exc_pos_rpm"] = _v(ls["exc_pos_rpm"])  # max of e = w_ref - w over the step's window
+        row[f"{p}.exc_pos_t_s"] = _v(ls["exc_pos_time"])  # its time after the load step
+        row[f"{p}.exc_neg_rpm"] = _v(ls["exc_neg_rpm"])  # min of e
+        row[f"{p}.exc_neg_t_s"] = _v(ls["exc_neg_time"])
+        row[f"{p}.exc_bound_rpm"] = _v(ls.get("excursion_bound_rpm"))  # None without a drive
     row.update(eff)
     return row
 
@@ -164,6 +176,7 @@ def run_case(case: Case) -> CaseResult:
 
 
 def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | None = None) -> CaseResult:
+    from emulator.analysis.chatter import chatter_metrics
     from emulator.analysis.metrics import compute_metrics
     from emulator.run.adapt import load_steps
 
@@ -171,10 +184,13 @@ def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | N
     wref = np.nan_to_num(sig["w_ref"])
     iq = np.nan_to_num(sig["iq_ref"])
     loads = load_steps(sc)
-    m = compute_metrics(t, wref, sig["w"], iq, load_steps=loads, motor=sc.motor.model_dump(), i_max=sc.drive.i_max)
+    m = compute_metrics(t, wref, sig["w"], iq, load_steps=loads, motor=sc.motor.model_dump(), i_max=sc.drive.i_max,
+                        drive=sc.drive.model_dump())  # fmt: skip
     e = wref - sig["w"]
     eff = effort_metrics(t, iq, sc.drive.i_max, [lt for lt, _ in loads])
     row = flatten(m, eff, t, e)
+    # chattering per window: the reference step at 0 and each load step, transient and steady
+    row.update(chatter_metrics(t, iq, [0.0, *(lt for lt, _ in loads)], sc.control_period))
     row.update(held_metrics(t, e, sig, sc.drive.i_max, band=_v(m["step"]["band_rad_s"]) or 0.0,
                             load_times=[lt for lt, _ in loads]))  # fmt: skip
     row["saturations"] = int(np.nanmax(sig["ctrl_sat_count"])) if len(t) else 0
@@ -192,25 +208,3 @@ def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | N
     if "e" not in signals:
         signals["e"] = e
     return CaseResult(case=case, metrics={**meta, **row}, signals=signals, timing=timing or {})
-
-
-def run_cases(cases: list[Case], workers: int, progress: bool = True) -> list[CaseResult]:
-    """Every case, on ``workers`` processes (1: in this process), in the cases' order."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(cases), desc="bench", unit="run", disable=not progress, leave=False)
-    results: dict[int, CaseResult] = {}
-    try:
-        if workers <= 1:
-            for i, c in enumerate(cases):
-                results[i] = run_case(c)
-                bar.update()
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(run_case, c): i for i, c in enumerate(cases)}
-                for f in as_completed(futures):
-                    results[futures[f]] = f.result()
-                    bar.update()
-    finally:
-        bar.close()
-    return [results[i] for i in range(len(cases))]
