@@ -7,9 +7,9 @@ round-trip time p50 / p99 / max (send → answer back in this process, through p
 send() and recv()), pings left unanswered (loss), answers later than one period (they would
 miss the tick deadline), skipped slots.
 
-Cases: python-can ``udp_multicast`` (needs ``pip install msgpack``, not a project dependency; it
-also receives its own frames, which are filtered out here), ``unixcan`` unpinned, ``unixcan``
-with both processes pinned to one CPU.
+Cases: ``unixcan`` unpinned, ``unixcan`` with both processes pinned to one CPU. (python-can's
+``udp_multicast`` is not a case: its frames go to a multicast group on the host's network, and a
+benchmark here talks only to what it starts on this machine.)
 
     .venv/bin/python benchmarks/bus_roundtrip.py [--seconds 3] [--rate 10000] [--cases a,b,c]
 """
@@ -35,7 +35,6 @@ from canbus.unixcan import channel_folder
 PING = SPEED_FEEDBACK.frame_id
 PONG = CURRENT_COMMAND.frame_id
 STOP = 0x7FF
-UDP_GROUP = "239.74.163.2"  # IPv4 multicast (python-can's IPv6 default needs an IPv6 route)
 
 
 def _tight_timer_slack() -> None:
@@ -62,7 +61,7 @@ def pong_main(interface: str, channel: str, cpu: int) -> int:
             msg = bus.recv(30.0)
             if msg is None or msg.arbitration_id == STOP:
                 break
-            if msg.arbitration_id != PING:  # udp_multicast: our own pongs come back
+            if msg.arbitration_id != PING:
                 continue
             seq = unpack(msg.data)[0]
             bus.send(can.Message(arbitration_id=PONG, is_extended_id=False, data=pack(seq, 0, 0, 0)))
@@ -170,7 +169,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="length of each case (s)")
     ap.add_argument("--rate", type=float, default=10_000.0, help="ping rate (Hz)")
-    ap.add_argument("--cases", default="udp_multicast,unixcan,unixcan_pinned")
+    ap.add_argument("--cases", default="unixcan,unixcan_pinned")
     ap.add_argument("--pin-cpu", type=int, default=None, help="CPU of the pinned case (default: lowest allowed)")
     ap.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--interface", help=argparse.SUPPRESS)
@@ -183,7 +182,6 @@ def main() -> int:
     cpu = min(os.sched_getaffinity(0)) if args.pin_cpu is None else args.pin_cpu
     chan = f"bench-{uuid.uuid4().hex[:8]}"
     table = {
-        "udp_multicast": ("udp_multicast", UDP_GROUP, -1),
         "unixcan": ("unixcan", chan, -1),
         "unixcan_pinned": ("unixcan", chan + "p", cpu),
     }
@@ -211,8 +209,6 @@ def main() -> int:
               f"{100 * r['late'] / s:7.2f} {r['skipped']:6d} {r['p50']:8.1f} {r['p99']:8.1f} {r['max']:9.1f}")
     print("\nlost: pings never answered (incl. unixcan sends refused with EAGAIN); "
           f">{period_us:.0f}us: answered after one period (a late command); skip: slots the pinger missed.")
-    if any(r["case"].startswith("udp") and "error" not in r for r in rows):
-        print("udp_multicast delivers every frame to its sender too; those echoes are filtered out here.")
     return 0
 
 

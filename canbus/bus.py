@@ -160,7 +160,7 @@ def _advice(choice: BusChoice, exc: BaseException) -> str:
             extra = VCAN_HELP if name.startswith("vcan") else f"check `ip link show {name}`"
             return (
                 f"no network interface {name} here: {extra}; or choose interface unixcan "
-                "(this kernel may lack CAN: ../shared/tools/vcan-vm.sh runs a guest with vcan0)"
+                "(a kernel without CAN support has no vcan0; unixcan needs none)"
             )
         if not vcan_up(name):
             return f"{name} is down: `ip link set up {name}`"

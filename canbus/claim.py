@@ -5,7 +5,11 @@ an exclusive ``flock`` on ``<lock folder>/<interface>-<channel>.lock`` (this use
 folder: ``$XDG_RUNTIME_DIR/pmsm-hil-locks`` or ``/tmp/pmsm-hil-locks-<uid>``, 0700 and checked)
 and holds it until it ends; a second run on the same channel is refused with the holder's pid.
 The kernel drops the lock when its holder dies, however it dies: a killed run never leaves a
-channel claimed. Runs of other users, and other programs on a SocketCAN interface, are not seen:
+channel claimed. A run that ends removes its lock file while it still holds the lock; a claimer
+that locked a file removed meanwhile tries again on the new one, so two runs never hold one
+channel. (A killed run's file stays, unlocked, and is reused or removed by ``pmsm-hil doctor``.)
+A name of any length or alphabet makes a valid file name (a long one is shortened with a hash
+of the whole). Runs of other users, and other programs on a SocketCAN interface, are not seen:
 the claim is between the runs of this project.
 """
 
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import os
 import re
 import stat
@@ -56,24 +61,75 @@ class ChannelClaim:
 
     def __init__(self, interface: str, channel: str | None, folder: Path | None = None) -> None:
         self.name = f"{interface}/{channel}"
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{interface}-{channel}")
         root = private_folder(folder or user_runtime_folder("pmsm-hil-locks"))
-        self.path = root / f"{safe}.lock"
-        self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
-            os.close(self._fd)
-            self._fd = None
-            raise ChannelBusyError(
-                f"bus {self.name} is in use by another pmsm-hil run (pid {holder}): give this run another "
-                "--channel, or leave it to choose its own"
-            ) from None
+        self.path = root / f"{lock_name(interface, channel)}.lock"
+        self._fd: int | None = None
+        for _ in range(100):  # each retry follows a holder that ended between our open and our lock
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                raise ChannelBusyError(
+                    f"bus {self.name} is in use by another pmsm-hil run (pid {holder}): give this run another "
+                    "--channel, or leave it to choose its own"
+                ) from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                break
+            os.close(fd)  # we locked a file its last holder removed: claim the one there now
+        if self._fd is None:
+            raise ChannelBusyError(f"bus {self.name}: its lock file keeps changing; try again")
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
 
     def release(self) -> None:
+        """End the claim: the lock file goes (while still locked), then the lock."""
         if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
             os.close(self._fd)  # closing drops the flock
             self._fd = None
+
+
+def lock_name(interface: str, channel: str | None) -> str:
+    """The lock file's name for a bus: its characters outside [A-Za-z0-9_.-] made "_", and a
+    name over 80 characters cut to 60 plus 16 hex digits of the SHA-256 of the whole (unique)."""
+    full = f"{interface}-{channel}"
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", full)
+    if len(safe) <= 80:
+        return safe
+    return f"{safe[:60]}-{hashlib.sha256(full.encode()).hexdigest()[:16]}"
+
+
+def remove_stale_locks(folder: Path | None = None) -> int:
+    """Remove the lock files no run holds (left by killed runs); returns how many. A file is
+    removed only while this process holds its lock, so a run claiming it meanwhile is not hurt."""
+    root = folder or user_runtime_folder("pmsm-hil-locks")
+    try:
+        private_folder(root)
+        paths = sorted(root.glob("*.lock"))
+    except (OSError, PrivateFolderError):
+        return 0
+    removed = 0
+    for path in paths:
+        try:
+            fd = os.open(path, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)  # a live run's
+            continue
+        with contextlib.suppress(OSError):
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                os.unlink(path)
+                removed += 1
+        os.close(fd)
+    return removed

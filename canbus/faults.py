@@ -167,6 +167,15 @@ def _unknown_id(frame_id: int) -> int:
     raise RuntimeError("every 11-bit ID is in the DBC")  # pragma: no cover
 
 
+PASSED_COUNTERS = ("offered", "sent")  # frames that went through the injector, not faults
+
+
+def injected_count(counters: dict[str, int]) -> int:
+    """Faults an injector's ``counters`` record: drops, delays, stalls and corruptions, each once
+    (``offered`` and ``sent`` count frames, not faults)."""
+    return sum(v for key, v in counters.items() if key not in PASSED_COUNTERS)
+
+
 class FaultInjector:
     """Apply the scenario's bus faults to the frames a node sends.
 

@@ -22,6 +22,7 @@ Bad input (scenario, flags, bus) prints one line and exits with status 2.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -84,7 +85,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper_dist_reversed is the load reversal the paper leaves open)")  # fmt: skip
     b.add_argument("--controllers", default="all", metavar="NAMES", help=f"comma-separated, or all: {', '.join(CONTROLLERS)}")
     b.add_argument("--realtime", action="store_true", help="run each as the real pair over the bus (one after the other)")
-    b.add_argument("--workers", type=int, default=0, help="worker processes for lockstep (default: the CPUs)")
+    b.add_argument("--workers", type=int, default=0, help="Dask worker processes of the local cluster (default: the CPUs)")
+    b.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the Dask cluster at this address (e.g. tcp://127.0.0.1:8786) instead of a local one")  # fmt: skip
+    b.add_argument("--quick", action="store_true",
+                   help="the paper stage only (6 laws × 2 gain sets × 2 scenarios): no experiments, held-out, Pareto")  # fmt: skip
+    b.add_argument("--seed", type=int, default=1, help="seed of the Monte-Carlo draws and the Pareto studies (default 1)")
+    b.add_argument("--reps", type=int, default=8, help="Monte-Carlo draws per held-out scenario (default 8)")
+    b.add_argument("--population", type=int, default=12, help="Pareto: trials per NSGA-II generation (default 12)")
+    b.add_argument("--generations", type=int, default=6, help="Pareto: NSGA-II generations (default 6)")
     b.add_argument("--duration", type=float, metavar="S", help="override every scenario's length [s]")
     b.add_argument("--out", type=Path, default=None, help="report folder (default runs/bench-<time>)")
     b.add_argument("--no-recording", action="store_true", help="skip comparison.rrd")
@@ -304,6 +313,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     ctrls = _controllers(args.controllers)
     if args.workers < 0:
         raise ScenarioError(f"--workers {args.workers}: must be 0 (the CPUs) or more")
+    for flag, v, lo in (("--reps", args.reps, 2), ("--population", args.population, 4), ("--generations", args.generations, 1),
+                        ("--seed", args.seed, 0)):  # fmt: skip
+        if v < lo:
+            raise ScenarioError(f"{flag} {v}: must be {lo} or more")
+    if args.scheduler:
+        from emulator.study.engine import EngineError, check_scheduler_address
+
+        try:
+            check_scheduler_address(args.scheduler)
+        except EngineError as exc:
+            raise ScenarioError(str(exc)) from None
     _check_duration(args.duration)
     # every case must load: refuse a bad scenario or gain set before running anything
     for s in scenarios:
@@ -313,9 +333,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 load_scenario(s, ov)
     out = args.out or Path("runs") / time.strftime("bench-%Y%m%d-%H%M%S")
     opts = BenchOptions(gains=gains, scenarios=scenarios, controllers=tuple(ctrls), realtime=args.realtime,
-                        workers=args.workers, out=out, duration=args.duration, progress=not args.quiet,
-                        recording=not args.no_recording, command="pmsm-hil bench " + " ".join(sys.argv[2:]))  # fmt: skip
-    folder = run_bench(opts)
+                        workers=args.workers, scheduler=args.scheduler, out=out, duration=args.duration,
+                        progress=not args.quiet, recording=not args.no_recording, quick=args.quick, seed=args.seed,
+                        reps=args.reps, population=args.population, generations=args.generations,
+                        command="pmsm-hil bench " + " ".join(sys.argv[2:]))  # fmt: skip
+    from emulator.study.engine import EngineError
+
+    try:
+        folder = run_bench(opts)
+    except EngineError as exc:
+        raise ScenarioError(str(exc)) from None
     print(f"report: {folder / 'report.md'} (and report.html, results.json, results.csv, figures"
           f"{', comparison.rrd' if opts.recording else ''})")  # fmt: skip
     return 0
@@ -331,6 +358,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from emulator.study.tune_data import TuneOptions
 
     _engine_args(args)
+    if args.storage is not None and not args.storage.strip():
+        raise ScenarioError("--storage '': name an Optuna storage (sqlite:///FILE, journal:FILE), or leave it out "
+                            "for OUT/study.db")  # fmt: skip
     if not 1 <= args.trials <= 100000:
         raise ScenarioError(f"--trials {args.trials}: must be in [1, 100000]")
     if not 1 <= args.batch <= 1000:
@@ -456,21 +486,37 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
+    import os
+
     from emulator.run.leftovers import clean_leftovers
+    from emulator.runtime.isolation import STATE_DIR
 
     done = clean_leftovers()
     for line in done:
         print(line)
+    blind = os.geteuid() != 0 and STATE_DIR.exists() and not os.access(STATE_DIR, os.R_OK | os.X_OK)
+    if blind:  # root's records of kernel knobs and CPU isolation: not readable by this user
+        print(f"cannot see {STATE_DIR} (root's): a root run's kernel knobs and CPU isolation are not checked; "
+              "run pmsm-hil doctor as root for them")  # fmt: skip
     if not done:
-        print("nothing left by a killed run (no CPU isolation left moved, no kernel knob held, no stale shared memory or sockets)")
+        what = "no stale shared memory, sockets or bus locks of yours" if blind else (
+            "no CPU isolation left moved, no kernel knob held, no stale shared memory, sockets or bus locks")
+        print(f"nothing left by a killed run ({what})")
     return 0
 
 
+def _interrupted(signum: int, _frame: object) -> None:
+    """SIGTERM and SIGHUP end a verb as Ctrl-C does: its own clean-up runs, then one line, 130."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     handlers = {"run": cmd_run, "replay": cmd_replay, "view": cmd_view, "complexity": cmd_complexity,
                 "check": cmd_check, "bench": cmd_bench, "doctor": cmd_doctor, "tune": cmd_tune, "sweep": cmd_sweep, "timing": cmd_timing}  # fmt: skip
+    # `run` handles these itself, around the run (its folder is written); the other verbs unwind
+    previous = {s: signal.signal(s, _interrupted) for s in (signal.SIGTERM, signal.SIGHUP)}
     try:
+        args = build_parser().parse_args(argv)
         return handlers[args.cmd](args)
     except ScenarioError as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
@@ -478,6 +524,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pmsm-hil: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,12 @@
 """Reading the project's YAML files (scenarios, gain files): one loader, one-line errors.
 
-The loader is PyYAML's safe loader with three refusals a configuration file needs: a key given
+The loader is PyYAML's safe loader with four refusals a configuration file needs: a key given
 twice in one mapping (YAML says keys are unique; PyYAML would keep the last silently), nesting
 deeper than :data:`MAX_DEPTH` (PyYAML's composer recurses: a deep file would end in a
-RecursionError), and a file larger than its kind allows (read with a bound, so ``/dev/zero`` or
-a FIFO cannot make it read without end).
+RecursionError), a document whose aliases expand to more than :data:`MAX_NODES` nodes (an
+"alias bomb": 331 bytes of nested anchors expand to 10^9 values, and whatever walks them — the
+scenario's validation, a JSON dump — runs out of memory), and a file larger than its kind
+allows (read with a bound, so ``/dev/zero`` or a FIFO cannot make it read without end).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import Any
 import yaml
 
 MAX_DEPTH = 32  # nesting levels of mappings and lists; a scenario needs 4
+MAX_NODES = 100_000  # scalars, lists and mappings of a document with its aliases expanded; a scenario has ~150
 
 
 class YamlInputError(yaml.YAMLError):
@@ -38,6 +41,14 @@ class NumberLoader(yaml.SafeLoader):
         finally:
             self._depth = depth
 
+    def construct_document(self, node: yaml.Node) -> Any:
+        expanded = _expanded_size(node)
+        if expanded > MAX_NODES:
+            raise YamlInputError(
+                f"line {node.start_mark.line + 1}: its aliases expand to more than {MAX_NODES} values (an alias bomb?)"
+            )
+        return super().construct_document(node)
+
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
         for key_node, _ in node.value:
@@ -48,6 +59,30 @@ class NumberLoader(yaml.SafeLoader):
                 raise YamlInputError(f"line {key_node.start_mark.line + 1}: key {key!r} given twice")
             seen.add(key)
         return super().construct_mapping(node, deep)
+
+
+def _expanded_size(root: yaml.Node) -> int:
+    """Nodes of ``root`` with every alias expanded, counted without expanding them (an alias is
+    the same node object in PyYAML's graph: its size is computed once); stops past MAX_NODES."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        if id(node) in sizes:
+            continue
+        if isinstance(node, yaml.SequenceNode):
+            kids = list(node.value)
+        elif isinstance(node, yaml.MappingNode):
+            kids = [n for pair in node.value for n in pair]
+        else:
+            sizes[id(node)] = 1
+            continue
+        if children_done:
+            sizes[id(node)] = min(MAX_NODES + 1, 1 + sum(sizes.get(id(c), 1) for c in kids))
+        else:
+            stack.append((node, True))
+            stack.extend((c, False) for c in kids if id(c) not in sizes)
+    return sizes[id(root)]
 
 
 NumberLoader.add_implicit_resolver(

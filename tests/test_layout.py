@@ -25,8 +25,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("emulator.nodes", "firmware_model.node"),  # the bus nodes
     ("emulator.analysis",),  # metrics, timing statistics, the floor, summaries
     ("emulator.run",),  # scenarios, the host, lockstep, replay, the run folder
-    ("emulator.bench", "emulator.timing"),  # the paper's benchmark; the machine and bus timing check
-    ("emulator.study",),  # tune and sweep: many lockstep runs on Dask, Optuna studies
+    ("emulator.study", "emulator.timing"),  # many lockstep cases on Dask: tune, sweep, Pareto; the timing check
+    ("emulator.bench",),  # the paper's benchmark and the studies that judge it
     ("emulator.cli", "emulator"),  # the command line (and the package's face)
 )
 

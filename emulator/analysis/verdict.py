@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from canbus.e2e import SEQ_CONFIRM
+from canbus.faults import injected_count
 from canbus.frames import NodeState
 
 EXIT_COMPLETED, EXIT_FAULTS, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
@@ -37,6 +38,7 @@ THRESHOLDS: dict[str, float] = {
     "drive_off_share": 0.20,  # ticks with the drive safe or gated off, of the ticks after it first ran
     "late_command_share": 0.20,  # ticks that applied no command answering the previous sample
     "stale_sample_share": 0.20,  # speed samples the controller took as stale, of those it received
+    "skipped_period_share": 0.05,  # periods the plant skipped (a freeze: no tick ran), of the run's periods
 }
 
 
@@ -87,10 +89,21 @@ def fault_reasons(
         trips = int(np.count_nonzero(np.diff(off.astype(np.int8)) == 1) + (1 if off[:1].any() else 0))
         if off.any():
             share = _share(off)
+            worst = worst_window(off, np.asarray(sig["t"], dtype=np.float64)[ran[0]:])
+            where = ""
+            if worst is not None and worst[0] > THRESHOLDS["drive_off_share"] >= share:
+                where = f"; {100 * worst[0]:.1f} % from t = {worst[1]:.3g} s to {worst[2]:.3g} s"
             add(f"drive safe or gated off {100 * share:.1f} % of the run ({trips} watchdog trip"
-                f"{'s' if trips != 1 else ''})", share > THRESHOLDS["drive_off_share"])  # fmt: skip
+                f"{'s' if trips != 1 else ''}{where})",
+                share > THRESHOLDS["drive_off_share"] or bool(where))  # fmt: skip
     elif len(state):
         add("the drive never ran", True)
+    if not lockstep:
+        skipped = skipped_periods(sig)
+        if skipped is not None:
+            total, longest_ms, at_s, share = skipped
+            add(f"the plant skipped {total} period{'s' if total != 1 else ''} ({100 * share:.2g} % of the run; the longest freeze "
+                f"{longest_ms:.3g} ms, at t = {at_s:.3g} s)", share > THRESHOLDS["skipped_period_share"])  # fmt: skip
     if not lockstep and "late" in sig and len(sig["late"]):
         share = _share(np.asarray(sig["late"]) > 0)
         if share > THRESHOLDS["late_command_share"]:
@@ -105,7 +118,7 @@ def fault_reasons(
         who = "injected faults" if faults_injected else "foreign, malformed or out of the sequence window"
         add(f"{rejected} frames rejected ({who})", not faults_injected)
     if faults_injected:
-        injected = sum(sum(c.values()) for c in (plant.get("faults_injected", {}), ctrl.get("faults_injected", {})))
+        injected = sum(injected_count(c) for c in (plant.get("faults_injected", {}), ctrl.get("faults_injected", {})))
         if injected:
             add(f"{injected} frame faults injected (the scenario's faults)", False)
     viz = reports.get("viz")
@@ -120,6 +133,42 @@ def fault_reasons(
         if how:
             add(f"the {name} did not stop at the host's Stop ({how})", True)
     return reasons, failing
+
+
+def worst_window(off: np.ndarray, t: np.ndarray) -> tuple[float, float, float] | None:
+    """(share, start [s], end [s]) of the window with the most ticks in ``off``, the run cut into
+    consecutive windows of max(1 s, a tenth of it); None for a run shorter than two windows. A
+    long run's share can stay under its threshold while one stretch of it is far beyond."""
+    if len(t) < 2:
+        return None
+    span = float(t[-1] - t[0]) + float(t[1] - t[0])
+    width = max(1.0, span / 10.0)
+    if span < 2.0 * width:
+        return None
+    edges = t[0] + width * np.arange(int(span // width) + 1)
+    idx = np.searchsorted(t, edges)
+    best = None
+    for a, b, t0 in zip(idx[:-1], idx[1:], edges[:-1], strict=True):
+        if b > a:
+            share = float(off[a:b].mean())
+            if best is None or share > best[0]:
+                best = (share, float(t0), float(t0 + width))
+    return best
+
+
+def skipped_periods(sig: dict[str, np.ndarray]) -> tuple[int, float, float, float] | None:
+    """(periods skipped, the longest freeze [ms], the time of the tick after it [s], the skipped
+    share of all periods) from the plant's cumulative ``missed_periods``; None when none were.
+    A freeze of j skipped periods is j + 1 periods without a tick."""
+    mp = np.asarray(sig.get("missed_periods", []), dtype=np.float64)
+    t = np.asarray(sig.get("t", []), dtype=np.float64)
+    if len(mp) < 2 or not np.isfinite(mp[-1]) or mp[-1] <= 0:
+        return None
+    jumps = np.diff(mp, prepend=0.0)
+    i = int(np.argmax(jumps))
+    ts = float(t[1] - t[0])
+    total = int(mp[-1])
+    return total, (float(jumps[i]) + 1.0) * ts * 1e3, float(t[i]), total / (total + len(mp))
 
 
 FOREIGN_PLANT_COUNTERS = ("rx_unknown_id", "rx_malformed", "rx_cmd_future", "rx_impostor", "rx_run_control_rejected")

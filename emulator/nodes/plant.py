@@ -20,6 +20,7 @@ import can
 
 from canbus import frames
 from canbus.auth import RunControlGuard
+from canbus.faults import injected_count
 from canbus.frames import DriveFlag, FaultBit, NodeState, RunCommand
 from emulator.physics import kernel
 from emulator.physics.kernel import PHYS_COLUMNS
@@ -51,7 +52,7 @@ class PlantNodeConfig:
 
 def injected_total(inj: Any) -> int:
     """Faults a FaultInjector has injected so far (drops, delays, stalls, corruptions)."""
-    return sum(v for key, v in inj.counters.items() if key not in ("offered", "sent"))
+    return injected_count(inj.counters)
 
 
 class PlantNode:

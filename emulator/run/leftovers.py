@@ -20,6 +20,7 @@ import os
 import re
 from pathlib import Path
 
+from canbus.claim import remove_stale_locks
 from canbus.unixcan import default_root
 from canbus.unixcan.peers import remove_stale_channels
 from emulator.runtime import knobs
@@ -68,4 +69,7 @@ def clean_leftovers() -> list[str]:
     root = default_root()
     if root.is_dir() and not root.is_symlink() and root.stat().st_uid == os.geteuid():
         done += remove_stale_channels(root)
+    locks = remove_stale_locks()
+    if locks:
+        done.append(f"removed {locks} bus lock file{'s' if locks != 1 else ''} that no run holds")
     return done

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -179,25 +180,41 @@ def _progress_bar(n: int) -> Any:
 
 
 class RowCollector:
-    """A ring stand-in that keeps rows in memory (lockstep without shared memory). It keeps each
-    row object as given: the nodes build a fresh one per tick."""
+    """A ring stand-in that keeps rows in process memory (lockstep without shared memory).
 
-    def __init__(self, columns: list[str]) -> None:
+    Rows are packed as float64 into one growing buffer as they come, the ring's layout (a
+    row costs one ``struct.pack_into``, ~1 µs for 30 columns), so :meth:`array` is a view, not
+    a conversion of Python objects."""
+
+    def __init__(self, columns: list[str], capacity: int = 1024) -> None:
         self.columns = columns
-        self.ks: list[float] = []
-        self.rows: list[object] = []
+        self._buf = bytearray(8 * len(columns) * max(1, capacity))
+        pack = struct.Struct("<" + "d" * len(columns)).pack_into
+        row_bytes = 8 * len(columns)
+        end = len(self._buf)
+        off = 0
 
-    def write_row(self, k: float, values: object) -> None:
-        self.ks.append(k)
-        self.rows.append(values)
+        def write_row(k: float, values: object) -> None:
+            nonlocal off, end
+            if off == end:
+                self._buf.extend(bytes(end))  # double: amortised O(1) per row
+                end = len(self._buf)
+            pack(self._buf, off, k, *values)  # type: ignore[misc]
+            off += row_bytes
+
+        self.write_row = write_row
+        self._rows = lambda: off // row_bytes
+
+    @property
+    def n(self) -> int:
+        """Rows written."""
+        return self._rows()
 
     def array(self) -> np.ndarray:
-        n = len(self.rows)
-        out = np.empty((n, len(self.columns)), dtype=np.float64)
-        out[:, 0] = self.ks
-        if n:
-            out[:, 1:] = self.rows
-        return out
+        """The rows so far, (n, ncols) float64 (a copy: the buffer may grow after)."""
+        return np.frombuffer(self._buf, dtype=np.float64, count=self.n * len(self.columns)).reshape(
+            self.n, len(self.columns)
+        ).copy()
 
 
 def lockstep_signals(
@@ -208,8 +225,8 @@ def lockstep_signals(
     from firmware_model.node import build_controller
     from viz.signals import PLANT_COLUMNS, controller_columns
 
-    pr = RowCollector(PLANT_COLUMNS)
-    cr = RowCollector(controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS))
+    pr = RowCollector(PLANT_COLUMNS, sc.n_ticks)
+    cr = RowCollector(controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS), sc.n_ticks)
     run_lockstep(sc, plant_ring=pr, ctrl_ring=cr, replay=replay, interface=interface)
     return merge_signals(pr.columns, pr.array(), cr.columns, cr.array())
 

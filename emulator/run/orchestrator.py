@@ -36,11 +36,11 @@ from emulator.run.node_process import node_spec_json
 from emulator.run.runfolder import OutputError, discard_run_dir, make_run_dir, write_scenario
 from emulator.run.scenario import Scenario
 from emulator.runtime import knobs
-from emulator.runtime.isolation import Isolation, isolate_cpu, restore
+from emulator.runtime.isolation import Isolation, format_cpu_list, isolate_cpu, restore
 from emulator.runtime.lifeline import STOP_SIGNALS, die_with_parent
-from emulator.runtime.realtime import pick_ctrl_cpu, pick_rt_cpu
+from emulator.runtime.realtime import NODE_FIFO_PRIORITY, pick_ctrl_cpu, pick_rt_cpu
 from emulator.runtime.runner import NodeSpec
-from emulator.runtime.shm import FrameLog, StartTime
+from emulator.runtime.shm import FRAME_RECORD, FrameLog, StartTime
 
 STOP_GRACE_S = 1.0  # after the Stop: this long to leave, then killed
 STOP_REPEAT_S = 0.1  # the Stop is sent again this often until every node has left
@@ -117,9 +117,11 @@ def _stop_children(procs: dict[str, subprocess.Popen], host: Host | None,
     deadline = time.monotonic() + STOP_GRACE_S
     next_stop = 0.0
     while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
-        if host is not None and time.monotonic() >= next_stop:
-            host.send(RunCommand.STOP)
-            next_stop = time.monotonic() + STOP_REPEAT_S
+        if host is not None:
+            host.poll()  # the nodes' last heartbeats (stopped) are counted too
+            if time.monotonic() >= next_stop:
+                host.send(RunCommand.STOP)
+                next_stop = time.monotonic() + STOP_REPEAT_S
         time.sleep(0.005)
     for name, p in procs.items():
         if p.poll() is None:
@@ -150,13 +152,20 @@ class _Shared:
         from viz.ring import TelemetryRing
         from viz.signals import PLANT_COLUMNS
 
-        n = sc.n_ticks
+        rows, frames = cls.capacities(sc)
         return cls(
-            TelemetryRing.create(f"{tag}-plant", PLANT_COLUMNS, n + 16),
-            TelemetryRing.create(f"{tag}-ctrl", ctrl_columns, n + 16),
+            TelemetryRing.create(f"{tag}-plant", PLANT_COLUMNS, rows),
+            TelemetryRing.create(f"{tag}-ctrl", ctrl_columns, rows),
             StartTime.create(f"{tag}-start"),
-            FrameLog.create(f"{tag}-frames", 4 * n + 64 + 3 * int(sc.duration * 10 + 10)),
+            FrameLog.create(f"{tag}-frames", frames),
         )
+
+    @staticmethod
+    def capacities(sc: Scenario) -> tuple[int, int]:
+        """(rows of each telemetry ring, frames of the bus trace) for the whole run: a row per
+        tick, and room for four frames a tick plus the heartbeats."""
+        n = sc.n_ticks
+        return n + 16, 4 * n + 64 + 3 * int(sc.duration * 10 + 10)
 
     def close(self) -> None:
         for r in (self.plant_ring, self.ctrl_ring):
@@ -174,6 +183,47 @@ def _controller_columns(sc: Scenario, opts: RunOptions) -> list[str]:
     return controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS)
 
 
+SHM_SHARE = 0.8  # of the memory available (and of /dev/shm's free space) a run's shared memory may take
+
+
+def shared_bytes(sc: Scenario, opts: RunOptions) -> int:
+    """Bytes of shared memory a run keeps for its length: both telemetry rings (float64 per
+    column and tick) and the plant's bus trace (:data:`FRAME_RECORD` bytes a frame)."""
+    from viz.signals import PLANT_COLUMNS
+
+    rows, frames = _Shared.capacities(sc)
+    cols = len(PLANT_COLUMNS) + len(_controller_columns(sc, opts))
+    return 8 * cols * rows + FRAME_RECORD.size * frames
+
+
+def _available_bytes() -> int | None:
+    """What the rings can have: the lesser of MemAvailable (/proc/meminfo) and /dev/shm's free space."""
+    found = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        st = os.statvfs("/dev/shm")
+        found.append(st.f_bavail * st.f_frsize)
+    except OSError:
+        pass
+    return min(found) if found else None
+
+
+def _check_memory(sc: Scenario, opts: RunOptions) -> None:
+    """A run whose rings would not fit in memory is refused before anything is made."""
+    need, have = shared_bytes(sc, opts), _available_bytes()
+    if have is not None and need > SHM_SHARE * have:
+        raise BadInputError(
+            f"duration: {sc.duration:g} s at a {sc.control_period * 1e6:g} µs period is {sc.n_ticks:,} ticks, whose "
+            f"telemetry needs {need / 1e9:.3g} GB of shared memory; this machine has {have / 1e9:.3g} GB "
+            f"available (a run takes at most {SHM_SHARE:.0%}): shorten the run or lengthen control_period"
+        )
+
+
 def _open_bus_choice(sc: Scenario, opts: RunOptions) -> tuple[str, str | None, dict[str, Any], ChannelClaim | None]:
     """The run's bus, opened once and claimed for the run (canbus/claim.py): one that cannot be
     opened, or that another run holds, is bad input, refused before any file exists. Where
@@ -183,9 +233,16 @@ def _open_bus_choice(sc: Scenario, opts: RunOptions) -> tuple[str, str | None, d
 
     if opts.lockstep:
         return "virtual", "lockstep", {"interface": "virtual", "channel": "lockstep", "source": "lockstep"}, None
+    allowed = sorted(os.sched_getaffinity(0))
+    if sc.realtime.cpu >= 0 and sc.realtime.cpu not in allowed:
+        raise BadInputError(f"realtime.cpu: CPU {sc.realtime.cpu} is not one this process may run on "
+                            f"(allowed: {format_cpu_list(allowed)}, or -1 for the last)")  # fmt: skip
     sb = {"interface": sc.bus.interface, "channel": sc.bus.channel}
     try:
         choice = resolve_bus(opts.interface, opts.channel, scenario_bus=sb)
+        if choice.interface == "virtual":
+            raise BusOpenError(f"interface virtual ({choice.describe()}): python-can's virtual bus does not "
+                               "cross processes, and a real-time pair is three; use unixcan or socketcan, or --lockstep")  # fmt: skip
         if choice.interface == "unixcan" and choice.channel_source.startswith("default"):
             choice = dataclasses.replace(choice, channel=f"pmsm-{os.getpid()}", channel_source="this run's own")
         claim = ChannelClaim(choice.interface, choice.channel)
@@ -203,6 +260,7 @@ def _open_bus_choice(sc: Scenario, opts: RunOptions) -> tuple[str, str | None, d
 
 def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     """Run one scenario (paced pair, or lockstep) and write its run folder."""
+    _check_memory(sc, opts)
     interface, channel, bus_choice, claim = _open_bus_choice(sc, opts)
     try:
         return _run_claimed(sc, opts, interface, channel, bus_choice)
@@ -245,7 +303,10 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
         for the paced part only."""
         nonlocal isolation
         if sc.realtime.isolate and rt_cpu is not None and others:
-            isolation = isolate_cpu(rt_cpu, others)
+            ctrl_cpu = pick_ctrl_cpu(rt_cpu)
+            softirq_cpus = sorted({rt_cpu} | ({ctrl_cpu} if ctrl_cpu is not None else set()))
+            isolation = isolate_cpu(rt_cpu, others, softirq_cpus=softirq_cpus,
+                                    softirq_priority=NODE_FIFO_PRIORITY + 1 if sc.realtime.sched_fifo else None)
 
     try:
         with _Interrupt() as intr:
@@ -522,7 +583,7 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
             if rc_p not in (0, 130) and not intr.hit:
                 status, message = EXIT_FAILED, f"plant process died (status {rc_p}) at tick {k}"
             break
-        if plant_state == NodeState.STOPPED:
+        if plant_state == NodeState.STOPPED or k >= sc.n_ticks:  # its last tick recorded: its STOPPED heartbeat may be lost
             break
         if rc_c is not None and not ctrl_dead_reported and not intr.hit:
             ctrl_dead_reported = True

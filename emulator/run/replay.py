@@ -34,14 +34,35 @@ def _check_signals(path: Path) -> None:
         raise ScenarioError(f"{path}: holds no ticks: nothing to replay")
 
 
+def _check_whole(run_dir: Path, n_expected: int) -> None:
+    """signals.parquet holds the ticks 0, 1, … the run recorded, as many as its timing.json says:
+    a file cut short (or from another run) would replay "bit-exact" over what is left."""
+    import json
+
+    k = pq.read_table(run_dir / "signals.parquet", columns=["k"]).column("k").to_numpy()
+    if not np.array_equal(k, np.arange(len(k))):
+        raise ScenarioError(f"{run_dir / 'signals.parquet'}: its ticks are not 0, 1, … in order: the run folder is damaged")
+    try:
+        ticks = json.loads((run_dir / "timing.json").read_text())["ticks"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ScenarioError(f"{run_dir / 'timing.json'}: missing or unreadable: how many ticks the run had is not known") from None
+    if ticks != len(k) or len(k) > n_expected:
+        raise ScenarioError(f"{run_dir / 'signals.parquet'}: holds {len(k)} ticks, but timing.json says the run had "
+                            f"{ticks} (its scenario {n_expected}): the run folder is damaged or mixed")  # fmt: skip
+
+
 def replay_signals(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """(recorded signals, replayed signals) of a run folder."""
     run_dir = Path(run_dir)
-    if not (run_dir / "signals.parquet").exists():
+    path = run_dir / "signals.parquet"
+    if not path.exists():
         raise ScenarioError(f"{run_dir}: not a run folder (no signals.parquet)")
-    _check_signals(run_dir / "signals.parquet")
+    if not path.is_file():  # a FIFO or a device would block or never end
+        raise ScenarioError(f"{path}: not a regular file: the run folder is damaged")
+    _check_signals(path)
     sc = load_scenario(run_dir / "scenario.yaml")
-    rec = ReplayRecord.from_signals(run_dir / "signals.parquet")
+    _check_whole(run_dir, sc.n_ticks)
+    rec = ReplayRecord.from_signals(path)
     replayed = lockstep_signals(sc, replay=rec)
     recorded = {c: np.asarray(v) for c, v in pq.read_table(run_dir / "signals.parquet").to_pydict().items()}
     return recorded, replayed

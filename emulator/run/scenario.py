@@ -33,7 +33,7 @@ class ScenarioError(Exception):
 class _Strict(BaseModel):
     # strict: YAML's own types are the types (``R: true`` is not 1 Ω, ``p: 4.0`` is not 4 pole
     # pairs); an int where a float is wanted is still a number
-    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True, allow_inf_nan=False)
 
 
 Pos = Annotated[float, Field(gt=0)]
@@ -43,7 +43,7 @@ NonNeg = Annotated[float, Field(ge=0)]
 class MotorConfig(_Strict):
     """Surface PMSM in the dq frame (amplitude-invariant transform)."""
 
-    R: Annotated[float, Field(gt=0, le=100)] = 0.9  # stator resistance [Ω]
+    R: Annotated[float, Field(ge=1e-4, le=100)] = 0.9  # stator resistance [Ω] (≥ 0.1 mΩ: the current loop's discretisation needs R·Ts/L > 0 in doubles)
     L: Annotated[float, Field(gt=0, le=1)] = 8.5e-3  # d = q inductance [H]
     psi_f: Annotated[float, Field(gt=0, le=10)] = 0.175  # PM flux linkage [Wb]
     p: Annotated[int, Field(ge=1, le=64)] = 4  # pole pairs
@@ -222,6 +222,7 @@ class RealtimeConfig(_Strict):
     startup_ticks: Annotated[int, Field(ge=0)] = 1000  # reported apart in timing.json
 
 
+RK4_STABLE_HR_L = 2.5  # h·R/L below RK4's real-axis stability limit 2.785, with a margin
 MIN_TICKS = 10  # the shortest run: a start-up rehearsal, a first sample and a last one need a few periods
 
 
@@ -273,6 +274,18 @@ class Scenario(_Strict):
             raise ValueError(f"{key}.J: χ = 3·p·ψf/(2·J) = {x:.4g} rad/s²/A is outside the firmware's "
                              f"[{lo:g}, {hi:g}]; with p = {m.p}, psi_f = {m.psi_f:g} Wb, J must be in "
                              f"[{j_lo:.3g}, {j_hi:.3g}] kg·m²")  # fmt: skip
+        return self
+
+    @model_validator(mode="after")
+    def _rk4_stable(self) -> Scenario:
+        """The plant's RK4 (10 µs substeps) is stable on the electrical pole −R/L only while
+        h·R/L < 2.78; refused beyond 2.5, with the smallest L that works."""
+        for key, m in (("motor", self.motor), ("controller.motor", self.controller.motor)):
+            if m is not None and RK4_SUBSTEP_S * m.R / m.L > RK4_STABLE_HR_L:
+                raise ValueError(f"{key}.L: the electrical time constant L/R = {m.L / m.R:.3g} s is too short for "
+                                 f"the plant's {RK4_SUBSTEP_S * 1e6:g} µs RK4 substep (h·R/L = "
+                                 f"{RK4_SUBSTEP_S * m.R / m.L:.3g} > {RK4_STABLE_HR_L:g}); with R = {m.R:g} Ω, "
+                                 f"L must be ≥ {RK4_SUBSTEP_S * m.R / RK4_STABLE_HR_L:.3g} H")  # fmt: skip
         return self
 
     @property

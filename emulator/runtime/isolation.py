@@ -14,6 +14,17 @@ there, and the tick it delayed overran. Real-time practice (``tuna --isolate``, 
 * device interrupts (``/proc/irq/N/smp_affinity_list``). Managed interrupts (e.g. a virtio-blk
   queue's) refuse the change; they are reported as unmovable.
 
+One per-CPU kernel thread cannot move and must not starve: ``ksoftirqd/N``. Once a burst of
+softirq work outlasts its budget (2 ms, or 10 restarts), the kernel hands the rest to that CPU's
+ksoftirqd, and (Linux ≤ 6.4, the vcan guest's 6.1) defers every later softirq to it while it is
+runnable. ksoftirqd is SCHED_OTHER: under a SCHED_FIFO node that spins, with RT throttling lifted,
+it never runs again, and whatever it owes is never done — on SocketCAN that is the delivery of
+every frame the node's CPU sends (the per-CPU backlog fills and the kernel drops the rest;
+measured in the vcan guest at a 1 ms period: 610 frames dropped on the plant's CPU, the
+controller's feedback stopped, the drive tripped and the host never saw it). So the run raises
+the ksoftirqd of each node's CPU to SCHED_FIFO one above the nodes (:func:`raise_softirq_threads`;
+the RT practice for busy-polling applications), and puts its policy back after.
+
 Everything moved is put back as it was by :func:`restore` (the orchestrator does so when the run
 ends, Ctrl-C included). Before anything moves, what will move is written to a state file
 (:data:`STATE_DIR`, one per CPU, with the owner's pid), and it is rewritten after each move; the
@@ -31,7 +42,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from emulator.runtime.lifeline import process_alive
+from emulator.runtime.lifeline import process_alive, process_start, stat_fields
 
 PF_KTHREAD = 0x00200000  # include/linux/sched.h: "I am a kernel thread"
 PF_NO_SETAFFINITY = 0x04000000  # "Userland is not allowed to meddle with cpus_mask" (per-CPU kthreads)
@@ -50,9 +61,11 @@ class Isolation:
     irqs: list[tuple[int, str, str]] = field(default_factory=list)  # irq, name, old smp_affinity_list
     unmovable_irqs: list[tuple[int, str]] = field(default_factory=list)  # irq, name (managed)
     workqueue_mask: str | None = None  # old hex mask, if changed
+    softirq: list[tuple[int, str, int, int]] = field(default_factory=list)  # pid, comm, old policy, old priority
     not_permitted: int = 0  # moves refused for want of privilege
     restored: bool = False
     owner: int = field(default_factory=os.getpid)  # the process that moved them
+    owner_start: int | None = field(default_factory=lambda: process_start(os.getpid()))  # and when it started
 
     def report(self) -> dict[str, Any]:
         """A JSON-ready summary for timing.json."""
@@ -64,6 +77,7 @@ class Isolation:
             "irqs_moved": [f"{n} {name}" for n, name, _ in self.irqs],
             "irqs_unmovable": [f"{n} {name}" for n, name in self.unmovable_irqs],
             "workqueue_cpumask_changed": self.workqueue_mask is not None,
+            "softirq_threads_raised": [comm for _, comm, _, _ in self.softirq],
             "not_permitted": self.not_permitted,
             "restored": self.restored,
         }
@@ -104,12 +118,8 @@ def cpu_mask_hex(cpus: list[int]) -> str:
 
 def kernel_thread_flags(pid: int) -> int | None:
     """The task flags (``/proc/PID/stat`` field 9) of ``pid``, or None if it is gone."""
-    try:
-        stat = (PROC / str(pid) / "stat").read_text()
-    except OSError:
-        return None
-    fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
-    return int(fields[6])  # field 9 overall: state ppid pgrp session tty_nr tpgid flags
+    fields = stat_fields(pid)
+    return None if fields is None else int(fields[6])  # field 9 overall: state ppid pgrp session tty_nr tpgid flags
 
 
 def movable_kernel_threads(cpu: int) -> list[tuple[int, str, list[int]]]:
@@ -143,18 +153,64 @@ def _irqs() -> list[tuple[int, str, Path]]:
     return sorted(out)
 
 
-def isolate_cpu(cpu: int, housekeeping: list[int], *, move_irqs: bool = True) -> Isolation:
+def softirq_threads(cpus: list[int]) -> list[tuple[int, str, int, int]]:
+    """(pid, comm, policy, priority) of the ``ksoftirqd/N`` thread of each CPU in ``cpus``."""
+    wanted = {f"ksoftirqd/{c}" for c in cpus}
+    found: list[tuple[int, str, int, int]] = []
+    for entry in PROC.iterdir():
+        if not entry.name.isdigit():
+            continue
+        comm = _read(entry / "comm")
+        if comm not in wanted or not (kernel_thread_flags(int(entry.name)) or 0) & PF_KTHREAD:
+            continue
+        pid = int(entry.name)
+        try:
+            found.append((pid, comm, os.sched_getscheduler(pid), os.sched_getparam(pid).sched_priority))
+        except OSError:
+            continue
+    return sorted(found, key=lambda t: t[1])
+
+
+def raise_softirq_threads(iso: Isolation, threads: list[tuple[int, str, int, int]], priority: int) -> None:
+    """Run each of ``threads`` at SCHED_FIFO ``priority``; the old policies go into ``iso``."""
+    for pid, comm, policy, prio in threads:
+        if policy == os.SCHED_FIFO and prio >= priority:
+            continue
+        try:
+            os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+        except PermissionError:
+            iso.not_permitted += 1
+        except OSError:
+            continue  # exited meanwhile
+        else:
+            iso.softirq.append((pid, comm, policy, prio))
+
+
+def isolate_cpu(
+    cpu: int,
+    housekeeping: list[int],
+    *,
+    move_irqs: bool = True,
+    softirq_cpus: list[int] | None = None,
+    softirq_priority: int | None = None,
+) -> Isolation:
     """Move the movable kernel work off ``cpu`` onto ``housekeeping`` CPUs; never raises for a
-    refused move (it is counted). ``move_irqs=False``: kernel threads and workqueues only."""
+    refused move (it is counted). ``move_irqs=False``: kernel threads and workqueues only.
+    ``softirq_priority``: the SCHED_FIFO priority for the ksoftirqd of each of ``softirq_cpus``
+    (the CPUs of FIFO nodes; see the module docstring); None leaves them as they are."""
     iso = Isolation(cpu=cpu, housekeeping=sorted(housekeeping))
     if not housekeeping or cpu in housekeeping:
         return iso
     threads = movable_kernel_threads(cpu)
     wq_old = _read(WQ_CPUMASK)
     irqs = [(n, name, d, _read(d / "smp_affinity_list")) for n, name, d in (_irqs() if move_irqs else [])]
+    softirq = softirq_threads(softirq_cpus or []) if softirq_priority is not None else []
     # the intent first: a kill between two moves leaves a record that covers both
     _save_state(iso, pending={"threads": [list(x) for x in threads], "workqueue_mask": wq_old,
-                              "irqs": [[n, name, old] for n, name, _, old in irqs if old]})  # fmt: skip
+                              "irqs": [[n, name, old] for n, name, _, old in irqs if old],
+                              "softirq": [list(x) for x in softirq]})  # fmt: skip
+    if softirq_priority is not None:
+        raise_softirq_threads(iso, softirq, softirq_priority)
     for pid, comm, cpus in threads:
         target = [c for c in cpus if c != cpu]
         try:
@@ -231,7 +287,9 @@ def _save_state(iso: Isolation, pending: dict[str, Any] | None = None) -> None:
 def _from_record(rec: dict[str, Any]) -> Isolation:
     """The Isolation a state file describes; moves that were only pending are included (undoing a
     move that was not made writes the value that is already there)."""
-    iso = Isolation(cpu=int(rec["cpu"]), housekeeping=list(rec.get("housekeeping", [])), owner=int(rec.get("owner", 0)))
+    start = rec.get("owner_start")
+    iso = Isolation(cpu=int(rec["cpu"]), housekeeping=list(rec.get("housekeeping", [])), owner=int(rec.get("owner", 0)),
+                    owner_start=None if start is None else int(start))  # fmt: skip
     pending = rec.get("pending") or {}
     seen_pids = set()
     for pid, comm, cpus in list(rec.get("threads", [])) + list(pending.get("threads", [])):
@@ -244,6 +302,11 @@ def _from_record(rec: dict[str, Any]) -> Isolation:
             seen_irqs.add(n)
             iso.irqs.append((int(n), str(name), str(old)))
     iso.workqueue_mask = rec.get("workqueue_mask") or pending.get("workqueue_mask")
+    seen_pids = set()
+    for pid, comm, policy, prio in list(rec.get("softirq", [])) + list(pending.get("softirq", [])):
+        if pid not in seen_pids:
+            seen_pids.add(pid)
+            iso.softirq.append((int(pid), str(comm), int(policy), int(prio)))
     return iso
 
 
@@ -266,7 +329,7 @@ def restore_leftovers() -> list[Isolation]:
         except (OSError, ValueError, KeyError, TypeError):
             f.unlink(missing_ok=True)  # unreadable: nothing can be undone from it
             continue
-        if iso.owner and process_alive(iso.owner):  # this process included: it holds the isolation now
+        if iso.owner and process_alive(iso.owner, iso.owner_start):  # this process included: it holds it now
             continue
         restore(iso)
         done.append(iso)
@@ -306,6 +369,13 @@ def restore(iso: Isolation) -> None:
     for n, _, old in iso.irqs:
         try:
             (PROC / "irq" / str(n) / "smp_affinity_list").write_text(old)
+        except OSError:
+            pass
+    for pid, comm, policy, prio in iso.softirq:
+        if not _same_kthread(pid, comm):
+            continue
+        try:
+            os.sched_setscheduler(pid, policy, os.sched_param(prio))
         except OSError:
             pass
     iso.restored = True

@@ -16,8 +16,8 @@ Why, measured on this VM (docs/performance.md, "The pair at the machine's floor"
 
 Like the isolation, a change is recorded before it is made: a state file per hold in
 :data:`~emulator.runtime.isolation.STATE_DIR` names the knob, the value to put back and the
-owner's pid. The value goes back when the last hold on that knob ends (:func:`release`); the
-holds of a run that was killed are dropped by the next run and by ``pmsm-hil doctor``
+owner's pid and start time (a pid is reused; the pair names one process). The value goes back
+when the last hold on that knob ends (:func:`release`); the holds of a run that was killed are dropped by the next run and by ``pmsm-hil doctor``
 (:func:`release_leftovers`) once their owner is gone. Without root nothing changes and the
 reason is reported.
 """
@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from emulator.runtime import isolation
-from emulator.runtime.lifeline import process_alive
+from emulator.runtime.lifeline import process_alive, process_start
 
 
 @dataclass(frozen=True)
@@ -91,10 +91,17 @@ def _records(knob: Knob) -> list[tuple[Path, dict[str, Any]]]:
     for f in sorted(d.glob(f"knob-{knob.name}-*.json")) if d.is_dir() else []:
         try:
             rec = json.loads(f.read_text())
-            out.append((f, {"owner": int(rec["owner"]), "old": int(rec["old"]), "value": int(rec["value"])}))
+            start = rec.get("owner_start")
+            out.append((f, {"owner": int(rec["owner"]), "owner_start": None if start is None else int(start),
+                            "old": int(rec["old"]), "value": int(rec["value"])}))  # fmt: skip
         except (OSError, ValueError, KeyError, TypeError):
             f.unlink(missing_ok=True)  # unreadable: nothing can be undone from it
     return out
+
+
+def _alive(rec: dict[str, Any]) -> bool:
+    """The record's owner still runs: its pid, started when the record says (not a reused pid)."""
+    return process_alive(rec["owner"], rec["owner_start"])
 
 
 def hold(knob: Knob, value: int) -> Hold:
@@ -102,7 +109,7 @@ def hold(knob: Knob, value: int) -> Hold:
     now = _read(knob.path)
     if now is None:
         return Hold(knob, value, None, False, f"{knob.path} is not there or not readable")
-    live = [rec for _, rec in _records(knob) if process_alive(rec["owner"])]
+    live = [rec for _, rec in _records(knob) if _alive(rec)]
     if now == value and not live:
         return Hold(knob, value, now, False)  # already so, and nothing to put back
     if os.geteuid() != 0:
@@ -111,7 +118,8 @@ def hold(knob: Knob, value: int) -> Hold:
     try:  # the intent first: a kill right after the write leaves a record of what to put back
         isolation.STATE_DIR.mkdir(mode=0o700, parents=True, exist_ok=True)
         tmp = state_file(h).with_suffix(".tmp")
-        tmp.write_text(json.dumps({"knob": knob.name, "owner": h.owner, "old": h.old, "value": value}))
+        tmp.write_text(json.dumps({"knob": knob.name, "owner": h.owner, "owner_start": process_start(h.owner),
+                                   "old": h.old, "value": value}))  # fmt: skip
         tmp.replace(state_file(h))
     except OSError as exc:
         return Hold(knob, value, now, False, f"cannot record it in {isolation.STATE_DIR}: {exc.strerror}")
@@ -147,7 +155,7 @@ def release(h: Hold) -> None:
     if h.released or not h.held:
         return
     state_file(h).unlink(missing_ok=True)
-    if not any(process_alive(rec["owner"]) for _, rec in _records(h.knob)) and h.old is not None:
+    if not any(_alive(rec) for _, rec in _records(h.knob)) and h.old is not None:
         _put_back(h.knob, h.value, h.old)
     h.released = True
 
@@ -160,7 +168,7 @@ def release_leftovers(knobs: tuple[Knob, ...] = KNOBS) -> list[Hold]:
         live = False
         dead: list[Hold] = []
         for f, rec in _records(knob):
-            if process_alive(rec["owner"]):
+            if _alive(rec):
                 live = True
                 continue
             f.unlink(missing_ok=True)

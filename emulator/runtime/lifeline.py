@@ -38,12 +38,30 @@ def stop_when_parent_dies(parent: int) -> None:
         os._exit(1)
 
 
-def process_alive(pid: int) -> bool:
-    """True while process ``pid`` exists (someone else's included)."""
+def stat_fields(pid: int) -> list[str] | None:
+    """The fields of ``/proc/PID/stat`` from field 3 (state) on, or None if ``pid`` is gone. The
+    command name (field 2) may hold spaces and parentheses, so the split starts after its last ")"."""
+    try:
+        stat = open(f"/proc/{pid}/stat").read()  # noqa: SIM115 - one short read
+    except OSError:
+        return None
+    return stat[stat.rindex(")") + 2 :].split()
+
+
+def process_start(pid: int) -> int | None:
+    """When process ``pid`` started, in clock ticks since boot (``/proc/PID/stat`` field 22), or
+    None if it is gone: with the pid, it names one process (a pid is reused, the pair is not)."""
+    fields = stat_fields(pid)
+    return None if fields is None else int(fields[19])
+
+
+def process_alive(pid: int, start: int | None = None) -> bool:
+    """True while process ``pid`` exists (someone else's included) and, given ``start`` (from
+    :func:`process_start`), is the process that had that pid then, not a later one."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
-    return True
+        pass
+    return start is None or process_start(pid) == start

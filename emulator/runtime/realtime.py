@@ -36,6 +36,9 @@ def pick_rt_cpu(requested: int = -1) -> int | None:
     return allowed[-1] if allowed else None
 
 
+NODE_FIFO_PRIORITY = 80  # SCHED_FIFO priority of both nodes (the kernel's softirq threads of their CPUs run one above)
+
+
 def pick_ctrl_cpu(rt_cpu: int | None) -> int | None:
     """The controller's CPU: another one than the plant's (the plant then has a CPU to itself and
     never has to yield to its peer); the plant's own CPU on a single-CPU machine."""

@@ -37,7 +37,7 @@ from canbus.bus import open_bus, refresh_peers
 from canbus.frames import RUN_CONTROL, NodeState, RunCommand
 from emulator.runtime.lifeline import STOP_SIGNALS
 from emulator.runtime.node import Node, period_ns
-from emulator.runtime.realtime import configure_process, monotonic_ns
+from emulator.runtime.realtime import NODE_FIFO_PRIORITY, configure_process, monotonic_ns
 from emulator.runtime.rehearsal import GUARD_NS, Rehearsal, close_rehearsal, scratch_interface
 from emulator.runtime.serve import serve
 from emulator.runtime.shm import FrameLog, StartTime
@@ -59,7 +59,7 @@ class NodeSpec:
     ring: str  # shared-memory name of this node's telemetry ring
     report: str  # path of the JSON report this process writes at its end
     cpu: int | None = None  # CPU to pin to (None: leave the affinity alone)
-    sched_fifo: bool = True  # ask for SCHED_FIFO 80
+    sched_fifo: bool = True  # ask for SCHED_FIFO NODE_FIFO_PRIORITY
     rehearse: bool = True  # rehearse before T0 (emulator/runtime/rehearsal.py)
     spin_us: float = 25.0  # a paced node busy-waits this last stretch before each tick; a served one polls it before each sample
     trace: str | None = None  # shared-memory name of the bus trace this node keeps (the plant's)
@@ -105,7 +105,7 @@ def run_node(spec: NodeSpec, build: Build) -> int:
         ring.prefault()  # buffers preallocated *and* mapped: no page fault in the loop
         if trace is not None:
             trace.prefault()
-        report["sched"] = configure_process(cpu=spec.cpu, fifo_priority=80 if spec.sched_fifo else None)
+        report["sched"] = configure_process(cpu=spec.cpu, fifo_priority=NODE_FIFO_PRIORITY if spec.sched_fifo else None)
         t0, report["startup"] = await_start(node, start, trace)
         if t0:
             print(f"{spec.role}: running at {node.Ts * 1e6:g} us periods, sched {report['sched']}", flush=True)

@@ -1,6 +1,6 @@
 """The tuning cost: a weighted sum of named terms over the scenarios' runs, stated, not hidden.
 
-Each term is a number per run from the run's metrics row (emulator/bench/matrix.py); the cost is
+Each term is a number per run from the run's metrics row (emulator/study/cases.py); the cost is
 Σ_scenarios Σ_terms weight·term. The indices are normalised by their physical bounds (what ±Imax
 allows at best: emulator/analysis/metrics.py), so 1.0 means "at the bound"; the penalties are in
 the units named below. A run that diverges (a term needed by a non-zero weight is missing or not

@@ -101,14 +101,41 @@ def open_engine(workers: int = 0, scheduler: str | None = None) -> Iterator[Engi
             client.close()
         return
     n = workers or (os.cpu_count() or 1)
-    # no dashboard; the scheduler's own HTTP routes (health, metrics) on a free port, not 8787
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR)  # fmt: skip
-    client = Client(cluster, set_as_default=False)
-    client.register_plugin(DieWithDriver())
+    # A stop signal while the cluster starts is held until it has started: interrupted half-way,
+    # LocalCluster can neither be used nor closed (its atexit close raises), and its workers
+    # would outlive the command.
+    with _held_stop_signals() as held:
+        # no dashboard; the scheduler's own HTTP routes (health, metrics) on a free port, not 8787
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR)  # fmt: skip
+        client = Client(cluster, set_as_default=False)
     try:
+        if held:
+            raise KeyboardInterrupt
+        client.register_plugin(DieWithDriver())
         yield Engine(client, f"a local Dask cluster of {n} worker process{'es' if n > 1 else ''}")
     finally:
         client.close()
         cluster.close()
+
+
+@contextmanager
+def _held_stop_signals() -> Iterator[list[int]]:
+    """SIGINT, SIGTERM and SIGHUP noted, not acted on, inside the block; yields the list of those
+    that came (the caller acts on them once it can clean up)."""
+    import signal
+    import threading
+
+    from emulator.runtime.lifeline import STOP_SIGNALS
+
+    came: list[int] = []
+    if threading.current_thread() is not threading.main_thread():  # handlers live in the main thread
+        yield came
+        return
+    old = {s: signal.signal(s, lambda signum, _frame: came.append(signum)) for s in STOP_SIGNALS}
+    try:
+        yield came
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 

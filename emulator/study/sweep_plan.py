@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from emulator.bench import gains_label
+from emulator.study.cases import gains_label
 from emulator.study.jobs import RunJob
 
 

@@ -277,11 +277,14 @@ def _run_batches(study: Any, opts: TuneOptions, engine: Any, space: list[Dim], d
         trials = study.get_trials(deepcopy=False)
         running = [(t.number, t._trial_id, t.params) for t in trials if t.state == TrialState.RUNNING]
         n = len(trials)
-        if n >= opts.trials and not running:
+        waiting = any(t.state == TrialState.WAITING for t in trials)  # the start, enqueued, not yet asked
+        if n >= opts.trials and not running and not waiting:
             return
         end = batch_end(n - 1, opts.batch, opts.trials) if n else 1  # the batch of the last trial asked
         if end <= n:  # it is fully asked: the next batch
             end = batch_end(n, opts.batch, opts.trials)
+        if waiting and end <= n:  # --trials 1: the start is the only trial; its ask takes the enqueued one
+            end = n + 1
         batch = list(running)
         while n < end:  # the asks of this batch, each with the sampler of its trial number
             study.sampler = make_sampler(opts.sampler, trial_seed(opts.seed, n), space, x0, opts.batch)

@@ -227,7 +227,7 @@ def _metrics_table(refs: list[Reference], opts: TuneOptions) -> list[str]:
 
 
 def _gains_table(refs: list[Reference], space: list[Dim]) -> list[str]:
-    from emulator.bench.tables import fmt as fmt_num
+    from emulator.analysis.numbers import sig as fmt_num
 
     searched = {d.name: d for d in space}
     names = list(refs[0].gains)

@@ -263,9 +263,12 @@ def stage_pair(opts: TimingOptions, floor: dict[str, Any]) -> dict[str, Any]:
 
 def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
     """Every stage; writes the report folder; returns (exit status, timing.json's data)."""
+    from emulator.run.leftovers import clean_leftovers
     from emulator.timing.report import write_outputs
 
     check_options(opts)
+    for line in clean_leftovers():  # a killed run's or timing's knobs and isolation, before this one measures
+        print(f"note: {line}")
     cpus = list(opts.cpus) or sorted(os.sched_getaffinity(0))
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     stages: dict[str, Any] = {}

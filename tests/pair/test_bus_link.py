@@ -69,7 +69,9 @@ def test_run_control_start_enable_stop_over_the_bus(tmp_path):
     """A 5 ms controller stall trips the drive's watchdog (1 ms); 20 ms after the host sees the trip
     in PlantStatus it sends Enable; the drive runs again at the next command. Start, Enable and
     Stop are in bus.blf as the plant received them, and the replay is bit for bit."""
-    rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "0.6", "--viz", "off", "--interface", "unixcan",
+    # 1.2 s after the stall: a loaded machine has frozen this VM for ~0.3 s, and the Enable needs
+    # the host to see the trip and the plant to tick again
+    rc, out, run_dir = run_cli(tmp_path, "paper_dist", "--duration", "1.5", "--viz", "off", "--interface", "unixcan",
                                "--channel", f"rc-{uuid.uuid4().hex[:6]}",
                                "--set", "faults.controller_stall={at_s: 0.3, duration_ms: 5}", "--fail-on-faults", "never")  # fmt: skip
     assert rc == 0, out

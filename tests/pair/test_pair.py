@@ -208,7 +208,10 @@ def test_injected_faults_are_counted_and_never_crash(tmp_path):
     assert rc == 0, out
     faults = json.loads((run_dir / "faults.json").read_text())
     assert faults["status"]["status"] == "completed-with-faults"  # and says why:
-    assert any("frame faults injected" in r for r in faults["status"]["reasons"]), faults["status"]
+    named = next(r for r in faults["status"]["reasons"] if "frame faults injected" in r)
+    kinds = ("dropped", "delayed", "stalled", "corrupt_bad_counter", "corrupt_wrong_dlc", "corrupt_unknown_id")
+    each = sum(faults[who]["faults_injected"].get(kind, 0) for who in ("plant", "controller") for kind in kinds)
+    assert named.startswith(f"{each} frame faults injected"), (named, each)  # each fault once, no frame counted
     inj = faults["controller"]["faults_injected"]
     assert inj["dropped"] > 10 and inj["delayed"] > 10, inj
     assert sum(v for k, v in inj.items() if k.startswith("corrupt_")) > 10, inj

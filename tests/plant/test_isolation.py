@@ -71,6 +71,27 @@ def _snapshot() -> tuple[dict[int, list[int]], dict[int, str], str]:
     return threads, irqs, wq
 
 
+def _sched(pid: int) -> tuple[int, int]:
+    """(policy, rt_priority) of ``pid`` from /proc/PID/stat fields 41 and 40 (independent of
+    os.sched_getscheduler)."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    fields = stat[stat.rindex(")") + 2 :].split()  # field 3 onwards
+    return int(fields[38]), int(fields[37])
+
+
+def _softirq_pids() -> dict[str, int]:
+    """ksoftirqd/N -> pid, found by name in /proc."""
+    out = {}
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            comm = (entry / "comm").read_text().strip()
+        except OSError:
+            continue
+        if comm.startswith("ksoftirqd/"):
+            out[comm] = int(entry.name)
+    return out
+
+
 def _gone(pids: set[int]) -> set[int]:
     return {pid for pid in pids if not Path(f"/proc/{pid}").exists()}
 
@@ -91,8 +112,15 @@ def test_isolation_moves_every_movable_kernel_thread_and_irq_and_restores_them(k
     movable = {pid for pid, cpus in before[0].items()
                if cpu in cpus and len(cpus) > 1
                and not (iso_mod.kernel_thread_flags(pid) or 0) & iso_mod.PF_NO_SETAFFINITY}  # fmt: skip
-    iso = iso_mod.isolate_cpu(cpu, others)
+    softirq = _softirq_pids()
+    sched_before = {comm: _sched(pid) for comm, pid in softirq.items()}
+    iso = iso_mod.isolate_cpu(cpu, others, softirq_cpus=[cpu, others[-1]], softirq_priority=81)
     try:
+        # the softirq threads of the two node CPUs run SCHED_FIFO 81 (above the nodes), no other
+        for comm, pid in softirq.items():
+            raised = comm in (f"ksoftirqd/{cpu}", f"ksoftirqd/{others[-1]}")
+            assert _sched(pid) == ((os.SCHED_FIFO, 81) if raised else sched_before[comm]), comm
+        assert iso.report()["softirq_threads_raised"] == sorted({f"ksoftirqd/{cpu}", f"ksoftirqd/{others[-1]}"})
         assert kthreadd_on_every_cpu in {pid for pid, _comm, _old in iso.threads}
         assert movable <= {pid for pid, _comm, _old in iso.threads} | _gone(movable)
         for pid, _comm, _old in iso.threads:
@@ -114,6 +142,26 @@ def test_isolation_moves_every_movable_kernel_thread_and_irq_and_restores_them(k
         iso_mod.restore(iso)
     assert iso.report()["restored"] is True
     _same_where_both_exist(before, _snapshot())
+    assert {comm: _sched(pid) for comm, pid in softirq.items()} == sched_before
+
+
+@needs_root_and_two_cpus
+def test_a_killed_owner_s_raised_softirq_threads_are_put_back_by_the_next_run():
+    """The record is written before the change: a SIGKILLed owner's raise is undone from it."""
+    cpu, others = CPUS[-1], CPUS[:-1]
+    softirq = _softirq_pids()
+    sched_before = {comm: _sched(pid) for comm, pid in softirq.items()}
+    code = ("import os, signal\n"
+            "from emulator.runtime.isolation import isolate_cpu\n"
+            f"isolate_cpu({cpu}, {others}, move_irqs=False, softirq_cpus=[{cpu}], softirq_priority=81)\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         cwd=Path(__file__).resolve().parents[2])  # fmt: skip
+    assert out.returncode == -signal.SIGKILL, out.stderr
+    assert _sched(softirq[f"ksoftirqd/{cpu}"]) == (os.SCHED_FIFO, 81)  # left behind by the kill
+    undone = iso_mod.restore_leftovers()
+    assert any(f"ksoftirqd/{cpu}" in [c for _, c, _, _ in iso.softirq] for iso in undone)
+    assert {comm: _sched(pid) for comm, pid in softirq.items()} == sched_before
 
 
 @needs_root_and_two_cpus
@@ -143,6 +191,7 @@ def test_a_run_isolates_the_plant_cpu_while_it_runs_and_restores_it_after_ctrl_c
     run_dir = _wait_running(out_dir)
     plant_cpu = CPUS[-1]
     during = _snapshot()
+    softirq_during = {comm: _sched(pid) for comm, pid in _softirq_pids().items()}
     os.killpg(p.pid, signal.SIGINT)
     p.communicate(timeout=60)
     assert p.returncode == 130
@@ -152,8 +201,12 @@ def test_a_run_isolates_the_plant_cpu_while_it_runs_and_restores_it_after_ctrl_c
                       and not (iso_mod.kernel_thread_flags(pid) or 0) & iso_mod.PF_NO_SETAFFINITY}  # fmt: skip
     still = [pid for pid in movable_before if pid in during[0] and plant_cpu in during[0][pid]]
     assert kthreadd_on_every_cpu in movable_before and not still
+    assert softirq_during[f"ksoftirqd/{plant_cpu}"] == (os.SCHED_FIFO, 81), softirq_during
     _same_where_both_exist(before, _snapshot())
     timing = json.loads((run_dir / "timing.json").read_text())
     assert timing["isolation"]["cpu"] == plant_cpu
     assert timing["isolation"]["restored"] is True
     assert timing["isolation"]["n_kernel_threads_moved"] > 0
+    # the softirq threads of both nodes' CPUs ran above the nodes while the run was on, and are back
+    assert timing["isolation"]["softirq_threads_raised"] == sorted({f"ksoftirqd/{plant_cpu}", f"ksoftirqd/{CPUS[-2]}"})
+    assert all(_sched(pid) == (0, 0) for pid in _softirq_pids().values())

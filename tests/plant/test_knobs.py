@@ -98,3 +98,24 @@ def test_a_real_run_spins_its_plant_and_puts_the_knobs_back(tmp_path) -> None:
     if knobs.HALT_POLL.path.exists():
         assert timing["kernel_knobs"]["halt-poll"]["set_to"] == 200000
     assert {f: f.read_text() for f in files} == before  # every knob as it was
+
+
+def test_a_holder_is_its_pid_and_its_start_time_so_a_reused_pid_does_not_keep_a_knob(tmp_path) -> None:
+    """The record of a killed holder whose pid now belongs to another process (here: this test's
+    parent, alive, started at another time) is a leftover; with the right start time it is live."""
+    import json
+
+    from emulator.runtime.lifeline import process_start
+
+    k = _knob(tmp_path)
+    h = knobs.hold(k, -1)
+    f = knobs.state_file(h)
+    rec = json.loads(f.read_text())
+    assert rec["owner"] == os.getpid() and rec["owner_start"] == process_start(os.getpid())
+    other = os.getppid()
+    f.write_text(json.dumps({**rec, "owner": other, "owner_start": process_start(other)}))
+    assert knobs.release_leftovers((k,)) == []  # that process, alive: its hold stands
+    f.write_text(json.dumps({**rec, "owner": other, "owner_start": process_start(other) + 1}))
+    done = knobs.release_leftovers((k,))  # the pid lives, but it is another process now
+    assert [(d.owner, d.old) for d in done] == [(other, 950000)]
+    assert k.path.read_text().strip() == "950000" and not f.exists()

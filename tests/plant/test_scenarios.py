@@ -32,7 +32,7 @@ def test_top_speed_is_about_247():
         ({"motr": {}}, "motr: unknown key; allowed: allow_unreachable, bus, control_period, controller"),
         ({"motor": {"Rs": 1}}, "motor.Rs: unknown key; allowed: B, J, L, R, p, psi_f"),
         ({"motor": {"R": "big"}}, "motor.R: Input should be a valid number"),
-        ({"motor": {"R": -1}}, "motor.R: Input should be greater than 0 (got -1)"),
+        ({"motor": {"R": -1}}, "motor.R: Input should be greater than or equal to 0.0001 (got -1)"),
         ({"drive": {"i_max": 0}}, "drive.i_max: Input should be greater than or equal to 0.01"),
         ({"control_period": 1.5e-5}, "control_period: Input should be greater than or equal to 0.0001"),
         ({"control_period": 1.05e-4}, "control_period: must be a multiple of the 10 µs RK4 substep"),
@@ -66,7 +66,7 @@ def test_cli_bad_input_exit_2_one_line(tmp_path):
     p = cli("run", str(bad), "--viz", "off")
     assert p.returncode == 2
     assert p.stderr.strip().count("\n") == 0 and "Traceback" not in p.stderr
-    assert f"{bad}: motor.R: Input should be greater than 0 (got -3)" in p.stderr
+    assert f"{bad}: motor.R: Input should be greater than or equal to 0.0001 (got -3)" in p.stderr
     assert not (tmp_path / "runs").exists()
     p = cli("run", str(tmp_path / "missing.yaml"))
     assert p.returncode == 2 and "no such scenario file" in p.stderr and "Traceback" not in p.stderr

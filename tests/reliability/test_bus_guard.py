@@ -91,3 +91,55 @@ def test_a_socket_folder_made_by_another_user_is_refused(tmp_path, monkeypatch):
     with pytest.raises(can.CanInitializationError, match="is owned by uid 65534"):
         can.Bus(interface="unixcan", channel="x")
     assert not list(theirs.iterdir())
+
+
+def test_a_claim_leaves_no_lock_file_and_any_name_makes_one(tmp_path):
+    """Released, a claim's lock file is gone; a 300-character name of any alphabet claims (the file
+    name is shortened with a hash, so two long names differing at the end stay apart)."""
+    a = ChannelClaim("unixcan", "x" * 299 + "a", folder=tmp_path / "locks")
+    b = ChannelClaim("unixcan", "x" * 299 + "b", folder=tmp_path / "locks")
+    assert a.path != b.path and all(len(c.path.name) <= 100 for c in (a, b))
+    with pytest.raises(ChannelBusyError):
+        ChannelClaim("unixcan", "x" * 299 + "a", folder=tmp_path / "locks")
+    a.release()
+    b.release()
+    assert list((tmp_path / "locks").iterdir()) == []
+
+
+def test_a_claimer_that_locked_a_removed_file_claims_the_new_one(tmp_path, monkeypatch):
+    """The race of removing lock files: B opens the lock file, its holder A releases (removes it)
+    and C claims a new one before B locks. B's lock then succeeds on a file that is gone; B must
+    see that, try again on the file there now, and be refused because C holds it."""
+    import canbus.claim as claim_mod
+
+    locks = tmp_path / "locks"
+    c = ChannelClaim("unixcan", "race", folder=locks)  # C, holding the file there now
+    real_open = os.open
+    calls = []
+
+    def open_then_lose_the_race(path, flags, *args):
+        calls.append(path)
+        if len(calls) == 1:  # B's first open: the file A held, removed by A's release since
+            gone = tmp_path / "gone.lock"
+            fd = real_open(gone, flags | os.O_CREAT, 0o600)
+            os.unlink(gone)
+            return fd
+        return real_open(path, flags, *args)
+
+    monkeypatch.setattr(claim_mod.os, "open", open_then_lose_the_race)
+    with pytest.raises(ChannelBusyError):
+        ChannelClaim("unixcan", "race", folder=locks)
+    assert len(calls) == 2  # it tried again, on the file C holds
+    monkeypatch.undo()
+    c.release()
+
+
+def test_the_doctor_removes_lock_files_no_run_holds(tmp_path):
+    from canbus.claim import remove_stale_locks
+
+    locks = tmp_path / "locks"
+    held = ChannelClaim("unixcan", "live", folder=locks)
+    (locks / "unixcan-dead.lock").write_text("12345\n")  # a killed run's: nobody holds its lock
+    assert remove_stale_locks(locks) == 1
+    assert sorted(p.name for p in locks.iterdir()) == [held.path.name]
+    held.release()

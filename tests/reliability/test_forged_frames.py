@@ -32,10 +32,13 @@ def test_a_sequence_window_rejects_jumps_and_follows_a_confirmed_stream():
 
 def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
     ch = channel()
-    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "1.5", "--viz", "off", "--channel", ch,
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3.0", "--viz", "off", "--channel", ch,
                         "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
     run_dir = _wait_running(out_dir)
-    with can.Bus(interface="unixcan", channel=ch) as spy:
+    # the spy listens to SpeedFeedback only (the senders apply its filter): a spy that took all
+    # 30,000 frames a second would find its queue full of the others on a loaded machine
+    speed_only = [{"can_id": frames.SPEED_FEEDBACK.frame_id, "can_mask": 0x7FF, "extended": False}]
+    with can.Bus(interface="unixcan", channel=ch, can_filters=speed_only) as spy:
         time.sleep(0.3)  # the motor is at speed
         seq = None
         end = time.monotonic() + 2.0
@@ -43,7 +46,7 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
             m = spy.recv(0.1)
             if m is not None and m.arbitration_id == frames.SPEED_FEEDBACK.frame_id:
                 seq = struct.unpack_from("<H", m.data)[0]
-        assert seq is not None, "no SpeedFeedback seen on the run's channel"
+        assert seq is not None, f"no SpeedFeedback seen on the run's channel: {spy.stats}, {(run_dir / 'plant.log').read_text()[-400:]}"
         forged = [
             # a speed sample 30,000 ahead: adopted, it would make the real ones look old for 3 s
             can.Message(arbitration_id=frames.SPEED_FEEDBACK.frame_id, is_extended_id=False,
@@ -59,10 +62,23 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
         for command in (2, 4):
             forged.append(can.Message(arbitration_id=frames.RUN_CONTROL.frame_id, is_extended_id=False,
                                       data=struct.pack("<BBHI", command, 200, 0, 0)))  # fmt: skip
-        for _ in range(3):  # thrice: a receiver's queue that is full at that instant drops a copy
-            for m in forged:
+        assert len(spy.peers) >= 2, spy.peers  # the plant and the controller (the host filters these IDs out)
+        sent = {m.arbitration_id: 0 for m in forged}
+        for m in forged:  # a receiver's queue that is full at that instant drops a copy: send it again
+            for _ in range(40):
+                dropped = spy.tx_dropped
                 spy.send(m)
-            time.sleep(0.005)
+                sent[m.arbitration_id] += 1
+                if spy.tx_dropped == dropped:
+                    break
+                time.sleep(0.005)
+            else:
+                raise AssertionError(f"0x{m.arbitration_id:03x} never reached every node: {spy.stats}")
+        # the run was still on after the forged frames (a starved test process may send them late)
+        end = time.monotonic() + 1.0
+        while (m := spy.recv(0.1)) is None and time.monotonic() < end:
+            pass
+        assert m is not None, "the run ended before the forged frames were sent"
     _out, err = p.communicate(timeout=60)
     # foreign frames on a run's bus are a fault beyond its threshold: exit 1, and the verdict says so
     assert p.returncode == 1, err
@@ -70,8 +86,10 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
     verdict = faults["status"]
     assert verdict["status"] == "completed-with-faults"
     assert any("frames rejected (foreign" in r for r in verdict["failing"]), verdict
-    assert 1 <= faults["plant"]["rx_run_control_rejected"] <= 6 and 1 <= faults["controller"]["rx_run_control_rejected"] <= 6
-    assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 15000  # the Stop did not stop it
+    run_control_sent = sent[frames.RUN_CONTROL.frame_id]
+    assert 2 <= faults["plant"]["rx_run_control_rejected"] <= run_control_sent
+    assert 2 <= faults["controller"]["rx_run_control_rejected"] <= run_control_sent
+    assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 30000  # the Stop did not stop it
     checks = faults["controller"]["sequence_checks"]
     assert checks["SpeedFeedback"]["out_of_window"] >= 1
     assert checks["CurrentFeedback"]["out_of_window"] >= 1

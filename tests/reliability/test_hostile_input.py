@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -28,7 +29,15 @@ def _files(tmp_path):
         "empty": _write(tmp_path / "empty.yaml", ""),
         "big": _write(tmp_path / "big.yaml", "description: |\n" + ("  " + "y" * 100 + "\n") * 11000),  # 1.1 MB
         "not_utf8": _write_bytes(tmp_path / "bin.yaml", b"name: \xff\xfe\n"),
+        "alias_bomb": _write(tmp_path / "bomb.yaml", ALIAS_BOMB),
     }  # fmt: skip
+
+
+# 9 levels of 9 aliases each: 9^9 = 387 million strings once expanded, in 331 bytes
+ALIAS_BOMB = 'a: &a ["x","x","x","x","x","x","x","x","x"]\n' + "".join(
+    f"{n}: &{n} [{','.join([f'*{prev}'] * 9)}]\n" for prev, n in zip("abcdefg", "bcdefgh", strict=True)
+) + "name: [*h,*h,*h,*h,*h,*h,*h,*h,*h]\n"
+FLOW_BOMB = "{" + ", ".join(ALIAS_BOMB.splitlines()) + "}"  # one line, for --set
 
 
 def _write(p, text):
@@ -53,6 +62,7 @@ FILE_CASES = {
     "empty": "the file is empty",
     "big": "a scenario file is at most",
     "not_utf8": "not UTF-8 text",
+    "alias_bomb": "aliases expand to more than",
 }
 SET_CASES = {
     "drive.i_max=500": "drive.i_max: Input should be less than or equal to 100",
@@ -62,6 +72,11 @@ SET_CASES = {
     "motor={R: 1, R: 2}": "key 'R' given twice",
     "duration=0.0005": "a run is at least 10",
     "controller.gains.k1=true": "must be a finite number",
+    "controller.gains=" + FLOW_BOMB: "aliases expand to more than",
+    "controller.gains.k1=1" + "0" * 400: "k1' of controller 'super_twisting' must be a finite number",  # OverflowError
+    "motor.R=1e-300": "motor.R: Input should be greater than or equal to 0.0001",  # 1 − e^(−R·Ts/L) = 0: ZeroDivisionError
+    "motor.L=1e-7": "the electrical time constant L/R = 1.11e-07 s is too short",  # RK4 unstable on −R/L
+    "reference.steps=[{t: .inf, rpm: 100}]": "reference.steps[0].t: Input should be a finite number",
 }
 
 
@@ -148,7 +163,6 @@ def test_a_full_disk_stops_cleanly_with_what_fits_and_nothing_in_dev_shm(tmp_pat
     nothing of the run left in /dev/shm."""
     import json
     import sys
-    from pathlib import Path
 
     from tests.pair.test_pair import REPO, channel
 
@@ -197,6 +211,9 @@ def a_run_folder(tmp_path_factory):
     ("columnless", "lacks the columns k, late"),
     ("rowless", "holds no ticks"),
     ("missing", "not a run folder (no signals.parquet)"),
+    ("last_rows_cut", "holds 50 ticks, but timing.json says the run had 100"),  # replayed "bit-exact" over 50
+    ("rows_shuffled", "its ticks are not 0, 1, … in order"),
+    ("fifo", "not a regular file"),  # the replay hung reading it
 ])  # fmt: skip
 def test_replay_of_a_damaged_run_folder_is_refused_in_one_line(tmp_path, capsys, a_run_folder, damage, text):
     import shutil
@@ -215,6 +232,51 @@ def test_replay_of_a_damaged_run_folder_is_refused_in_one_line(tmp_path, capsys,
         pq.write_table(pa.table({"x": [1, 2]}), sig)
     elif damage == "rowless":
         pq.write_table(pq.read_table(sig).slice(0, 0), sig)
+    elif damage == "last_rows_cut":
+        pq.write_table(pq.read_table(sig).slice(0, 50), sig)
+    elif damage == "rows_shuffled":
+        t = pq.read_table(sig)
+        pq.write_table(pa.concat_tables([t.slice(50), t.slice(0, 50)]), sig)
+    elif damage == "fifo":
+        sig.unlink()
+        os.mkfifo(sig)
     else:
         sig.unlink()
     _one_line_refusal(capsys, ["replay", str(run_dir)], 2, text)
+
+
+@pytest.mark.parametrize(("args", "text"), [
+    (["--set", "realtime.cpu=99"], "realtime.cpu: CPU 99 is not one this process may run on"),
+    (["--interface", "virtual"], "python-can's virtual bus does not cross processes"),
+    (["--interface", "unixcan", "--channel", "c" * 300], "must be 1-64 characters"),
+])  # fmt: skip
+def test_a_real_time_run_refuses_a_cpu_it_cannot_use_and_a_bus_that_cannot_cross_processes(tmp_path, capsys, args, text):
+    """Refused at once, before anything is written (a CPU that is not there was ignored; the
+    virtual bus waited out the 120 s start-up limit and blamed the machine)."""
+    out = tmp_path / "runs"
+    _one_line_refusal(capsys, ["run", PAPER, *args, "--viz", "off", "--out", str(out)], 2, text, out)
+
+
+def test_a_run_whose_telemetry_would_not_fit_in_memory_is_refused(tmp_path, capsys, monkeypatch):
+    """The rings are sized for the whole run: a run they would not fit is refused before anything
+    is made (a 3600 s run took ~21 GB of /dev/shm on a 24 GB machine). The estimate is checked
+    against the segments a run really makes (their sizes in /dev/shm), and the machine's memory
+    is stood in for by 1 GB, so the test means the same everywhere."""
+    import secrets
+
+    from emulator.run import orchestrator
+    from emulator.run.scenario import load_scenario
+
+    sc = load_scenario(PAPER, {"duration": 1.0})
+    opts = orchestrator.RunOptions()
+    tag = f"pmsmhil-{os.getpid()}-{secrets.token_hex(3)}"
+    shared = orchestrator._Shared.create(tag, sc, orchestrator._controller_columns(sc, opts))
+    try:
+        made = sum(f.stat().st_size for f in Path("/dev/shm").glob(f"{tag}-*"))
+    finally:
+        shared.close()
+    assert made == pytest.approx(orchestrator.shared_bytes(sc, opts), rel=0.01)  # ~5.9 MB a second
+    monkeypatch.setattr(orchestrator, "_available_bytes", lambda: 10**9)
+    out = tmp_path / "runs"
+    _one_line_refusal(capsys, ["run", PAPER, "--lockstep", "--set", "duration=600", "--viz", "off", "--out", str(out)],
+                      2, "of shared memory; this machine has 1 GB available", out)  # fmt: skip

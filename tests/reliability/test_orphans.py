@@ -160,3 +160,38 @@ def test_a_live_owner_keeps_its_isolation_record_and_a_dead_one_loses_it(tmp_pat
     done = iso_mod.restore_leftovers()
     assert [i.owner for i in done] == [dead.pid]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["isolation-cpu0.json"]
+
+
+def test_an_isolation_record_of_a_reused_pid_is_a_leftover(tmp_path, monkeypatch):
+    """The owner is its pid and its start time: a live process that got the dead owner's pid
+    (here this test's parent, with another start time) does not keep the isolation in force."""
+    import json as _json
+
+    from emulator.runtime.lifeline import process_start
+
+    monkeypatch.setattr(iso_mod, "STATE_DIR", tmp_path)
+    other = os.getppid()
+    for cpu, start in ((0, process_start(other)), (1, process_start(other) + 1)):
+        (tmp_path / f"isolation-cpu{cpu}.json").write_text(_json.dumps(
+            {"cpu": cpu, "housekeeping": [], "owner": other, "owner_start": start, "threads": [], "irqs": []}))  # fmt: skip
+    done = iso_mod.restore_leftovers()
+    assert [i.cpu for i in done] == [1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["isolation-cpu0.json"]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to make root's record folder and to drop to another user")
+def test_the_doctor_as_another_user_says_what_it_cannot_see():
+    """Root's records (/run/pmsm-hil, 0700) are invisible to another user: the doctor says so
+    instead of "no kernel knob held"."""
+    iso_mod.STATE_DIR.mkdir(mode=0o700, parents=True, exist_ok=True)
+    code = ("import os, sys\n"
+            "import emulator.cli as c, emulator.run.leftovers, emulator.runtime.isolation, canbus.claim\n"
+            "import canbus.unixcan, canbus.unixcan.peers\n"
+            "os.environ.pop('XDG_RUNTIME_DIR', None)\n"
+            "os.setgid(65534); os.setuid(65534)\n"
+            "sys.exit(c.main(['doctor']))\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         cwd=Path(__file__).resolve().parents[2])  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert f"cannot see {iso_mod.STATE_DIR}" in out.stdout
+    assert "no kernel knob held" not in out.stdout

@@ -112,3 +112,27 @@ def test_a_real_time_run_with_injected_bus_faults_has_a_whole_folder_and_says_so
     assert v["status"] == "completed-with-faults"
     assert any("frame faults injected" in r for r in v["reasons"]) and v["processes"]["viz"]["finished"], v
     _readable(run_dir, 10000)
+
+
+def test_a_frozen_plant_has_its_skipped_periods_and_longest_freeze_named(tmp_path):
+    """SIGSTOP the plant for 0.4 s (a real freeze: no tick runs) and SIGCONT it: the verdict names
+    the skipped periods and the longest freeze, from the plant's own count, and fails the run
+    (more than 5 % of its periods skipped)."""
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "2.0", "--viz", "off", "--channel", channel(),
+                        "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
+    run_dir = _wait_running(out_dir)
+    time.sleep(0.5)
+    plant = next(pid for pid in _child_pids(p.pid) if "plant" in Path(f"/proc/{pid}/cmdline").read_text().split("\0"))
+    os.kill(plant, signal.SIGSTOP)
+    time.sleep(0.4)
+    os.kill(plant, signal.SIGCONT)
+    _out, err = p.communicate(timeout=120)
+    verdict = _verdict(run_dir)
+    named = [r for r in verdict["reasons"] if r.startswith("the plant skipped")]
+    assert len(named) == 1, verdict
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["missed_periods"]).to_pydict()["missed_periods"]
+    assert f"the plant skipped {int(sig[-1])} periods" in named[0]  # the plant's own count
+    assert int(sig[-1]) >= 3000  # 0.4 s of 100 µs periods, less what the stop took to land
+    longest_ms = float(named[0].split("the longest freeze ")[1].split(" ms")[0])
+    assert 300 <= longest_ms <= 5000, named[0]
+    assert named[0] in verdict["failing"] and p.returncode == 1, err

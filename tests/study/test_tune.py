@@ -195,3 +195,21 @@ def test_a_tune_killed_within_an_ask_finishes_that_ask(one_worker, tmp_path):
     assert p.returncode == 0, p.stderr
     assert _trials(out) == _trials(one_worker)
     assert (out / "gains.yaml").read_bytes() == (one_worker / "gains.yaml").read_bytes()
+
+
+def test_one_trial_is_the_start_itself(tmp_path):
+    """--trials 1: the study's only trial is the start (enqueued), and the best is its cost (a
+    study of one trial ended in Optuna's "Record does not exist")."""
+    out = tmp_path / "out"
+    p = cli("tune", "conventional", "--params", "eps,k", "--scenarios", "paper_nodist", "--duration", "0.05",
+            "--trials", "1", "--workers", "1", "--quiet", "--out", str(out), timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    (trial,) = _trials(out)
+    assert trial[0] == 0 and trial[1] == "COMPLETE"
+    data = json.loads((out / "study.json").read_text())
+    assert trial[2] == pytest.approx(data["start"]["cost"])
+
+
+def test_an_empty_storage_is_refused(tmp_path):
+    out = tmp_path / "out"
+    assert_refused(cli("tune", "conventional", "--storage", "", "--out", str(out)), "--storage ''", out)

@@ -1,0 +1,90 @@
+"""A study verb killed with any signal: its worker processes die with it (Dask's local cluster
+included), SIGTERM and SIGHUP end it like Ctrl-C (one line, exit 130, no traceback), and a
+killed `timing` has its kernel knobs put back by the next command."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (from /proc's parent links, read independently of psutil)."""
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
+        children.setdefault(ppid, []).append(int(d.name))
+    out, todo = set(), [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            if c not in out:
+                out.add(c)
+                todo.append(c)
+    return out
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for p in pids:
+        try:
+            if Path(f"/proc/{p}/stat").read_text().split(") ", 1)[1][0] != "Z":
+                alive.add(p)
+        except (OSError, IndexError):
+            pass
+    return alive
+
+
+VERBS = {
+    "bench": ["bench", "--quick", "--workers", "2"],
+    "tune": ["tune", "conventional", "--trials", "40", "--workers", "2", "--duration", "0.05"],
+}
+
+
+CASES = [("bench", signal.SIGTERM, "starting"), ("bench", signal.SIGKILL, "starting"),
+         ("bench", signal.SIGTERM, "running"), ("bench", signal.SIGHUP, "running"),
+         ("bench", signal.SIGKILL, "running"), ("tune", signal.SIGTERM, "running")]  # fmt: skip
+
+
+@pytest.mark.parametrize(("verb", "sig", "moment"), CASES)
+def test_a_killed_study_verb_leaves_no_process_and_says_so(tmp_path, verb, sig, moment):
+    """``starting``: while Dask's local cluster starts its workers (the first child is there);
+    ``running``: a second after the workers are up."""
+    cmd = [sys.executable, "-m", "emulator.cli", *VERBS[verb], "--out", str(tmp_path / "out"), "--quiet"]
+    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen: set[int] = set()
+    want = 1 if moment == "starting" else 3  # the workers and the resource tracker
+    end = time.monotonic() + 120
+    while time.monotonic() < end and p.poll() is None:
+        seen |= _descendants(p.pid)
+        if len(seen) >= want:
+            if moment == "running":
+                time.sleep(1.0)
+                seen |= _descendants(p.pid)
+            break
+        time.sleep(0.02)
+    assert p.poll() is None and len(seen) >= want, f"the workers never started: {seen}"
+    os.kill(p.pid, sig)
+    _out, err = p.communicate(timeout=60)
+    deadline = time.monotonic() + 10
+    while _alive(seen) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(seen), f"left behind: {_alive(seen)}"
+    if sig == signal.SIGKILL:
+        assert p.returncode == -signal.SIGKILL
+        return
+    assert p.returncode == 130, err
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.strip().splitlines() if ln.startswith("pmsm-hil:")]
+    assert len(lines) == 1 and "interrupted" in lines[0], err
