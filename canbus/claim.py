@@ -1,4 +1,5 @@
-"""One run per channel: a run claims its bus channel for as long as it runs.
+"""One run per channel (and per CPU, per study storage): a run claims what it must not share for
+as long as it runs.
 
 Two runs on one channel read each other's feedback and commands and wreck each other. A run takes
 an exclusive ``flock`` on ``<lock folder>/<interface>-<channel>.lock`` (this user's private
@@ -10,7 +11,8 @@ that locked a file removed meanwhile tries again on the new one, so two runs nev
 channel. (A killed run's file stays, unlocked, and is reused or removed by ``pmsm-hil doctor``.)
 A name of any length or alphabet makes a valid file name (a long one is shortened with a hash
 of the whole). Runs of other users, and other programs on a SocketCAN interface, are not seen:
-the claim is between the runs of this project.
+the claim is between the runs of this project. The same lock, under other names, claims the CPUs
+of a real-time run and the storage of a tune (emulator/runtime/cpu_claim.py, emulator/study/tune.py).
 """
 
 from __future__ import annotations
@@ -21,11 +23,16 @@ import hashlib
 import os
 import re
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 
-class ChannelBusyError(RuntimeError):
-    """The channel is claimed by another run; ``str()`` is one line for the user."""
+class ClaimBusyError(RuntimeError):
+    """The resource is claimed by another run; ``str()`` is one line for the user."""
+
+
+class ChannelBusyError(ClaimBusyError):
+    """The channel is claimed by another run."""
 
 
 class PrivateFolderError(RuntimeError):
@@ -56,13 +63,19 @@ def user_runtime_folder(name: str) -> Path:
     return Path("/tmp") / f"{name}-{os.geteuid()}"
 
 
-class ChannelClaim:
-    """The exclusive claim of one run on ``interface``/``channel``; :meth:`release` ends it."""
+class Claim:
+    """The exclusive claim of one run on a named resource (a bus channel, a CPU, a study's
+    storage); :meth:`release` ends it. ``busy`` is the line a second claimer is refused with, its
+    ``{pid}`` the holder's; ``wait`` blocks until the holder ends instead (``on_wait`` is told
+    the holder's pid first)."""
 
-    def __init__(self, interface: str, channel: str | None, folder: Path | None = None) -> None:
-        self.name = f"{interface}/{channel}"
+    error: type[ClaimBusyError] = ClaimBusyError
+
+    def __init__(self, kind: str, key: str | None, busy: str, folder: Path | None = None, *, wait: bool = False,
+                 on_wait: Callable[[str], None] | None = None) -> None:  # fmt: skip
+        self.name = f"{kind}/{key}"
         root = private_folder(folder or user_runtime_folder("pmsm-hil-locks"))
-        self.path = root / f"{lock_name(interface, channel)}.lock"
+        self.path = root / f"{lock_name(kind, key)}.lock"
         self._fd: int | None = None
         for _ in range(100):  # each retry follows a holder that ended between our open and our lock
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
@@ -70,11 +83,16 @@ class ChannelClaim:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-                os.close(fd)
-                raise ChannelBusyError(
-                    f"bus {self.name} is in use by another pmsm-hil run (pid {holder}): give this run another "
-                    "--channel, or leave it to choose its own"
-                ) from None
+                if not wait:
+                    os.close(fd)
+                    raise self.error(busy.format(pid=holder)) from None
+                if on_wait is not None:
+                    on_wait(holder)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX)  # until the holder ends (a signal interrupts it)
+                except BaseException:
+                    os.close(fd)
+                    raise
             try:
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -84,7 +102,7 @@ class ChannelClaim:
                 break
             os.close(fd)  # we locked a file its last holder removed: claim the one there now
         if self._fd is None:
-            raise ChannelBusyError(f"bus {self.name}: its lock file keeps changing; try again")
+            raise self.error(f"{self.name}: its lock file keeps changing; try again")
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
 
@@ -95,6 +113,16 @@ class ChannelClaim:
                 os.unlink(self.path)
             os.close(self._fd)  # closing drops the flock
             self._fd = None
+
+
+class ChannelClaim(Claim):
+    """The exclusive claim of one run on ``interface``/``channel``."""
+
+    error = ChannelBusyError
+
+    def __init__(self, interface: str, channel: str | None, folder: Path | None = None) -> None:
+        super().__init__(interface, channel, f"bus {interface}/{channel} is in use by another pmsm-hil run (pid {{pid}}): "
+                         "give this run another --channel, or leave it to choose its own", folder)  # fmt: skip
 
 
 def lock_name(interface: str, channel: str | None) -> str:

@@ -24,12 +24,16 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
+from emulator.run.outdir import EXIT_OUTPUT, OutputError, OutputGuard, claim_out_dir
 from emulator.run.scenario import ScenarioError, load_scenario, shipped_scenarios
 from firmware_model.params import CONTROLLER_NAMES
 
 CONTROLLERS = CONTROLLER_NAMES
+T = TypeVar("T")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -62,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--bus-log", default="blf", metavar="FORMATS",
                    help="traffic log formats, comma-separated: blf (default), asc, log (candump -l)")  # fmt: skip
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--wait", action="store_true",
+                   help="if another real-time run holds this run's CPUs, wait for it to end (default: refuse)")  # fmt: skip
     r.add_argument("--fail-on-faults", choices=("auto", "always", "never"), default="auto",
                    help="exit 1 for a run completed with faults: auto (default) when a real-time run has one "
                         "beyond its threshold, always, or never (see the README's exit statuses)")  # fmt: skip
@@ -111,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--sampler", choices=("cmaes", "tpe", "random"), default="cmaes", help="Optuna sampler (default cmaes)")
     t.add_argument("--start", default="paper", metavar="SET|FILE",
                    help="gains the search starts from: paper (default: the paper's table), tuned, or a gains file")  # fmt: skip
-    t.add_argument("--params", default="", metavar="NAMES",
+    t.add_argument("--params", default=None, metavar="NAMES",
                    help="comma-separated parameters to search (default every searchable one; the rest keep the start's)")  # fmt: skip
     t.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter on the start gains and keep it out of the search, e.g. --fix anti_windup=true")  # fmt: skip
@@ -178,6 +184,9 @@ def _controllers(text: str) -> list[str]:
     bad = [c for c in ctrls if c not in CONTROLLERS]
     if bad:
         raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+    twice = [c for c in dict.fromkeys(ctrls) if ctrls.count(c) > 1]
+    if twice:
+        raise ScenarioError(f"--controllers {text}: {twice[0]!r} is named twice")
     return ctrls
 
 
@@ -191,6 +200,23 @@ def _engine_args(args: argparse.Namespace) -> None:
         raise ScenarioError(f"--workers {args.workers}: must be 0 (the CPUs) or more")
     if args.scheduler and args.workers:
         raise ScenarioError("--workers sets the local cluster's size; with --scheduler the cluster's own workers run the jobs")
+
+
+def _writing_into(out: Path, work: Callable[[], T], keep: tuple[str, ...] = ()) -> T:
+    """Run a study verb's ``work`` into its output folder ``out``, made and proved writable first:
+    a write error leaves nothing it made but the files named in ``keep`` (what was measured); late
+    bad input (an engine that cannot be reached, a storage made with other settings) leaves nothing
+    it made; an interrupt keeps what is done. Raises OutputError (status 4) for the folder, the
+    verb's own errors otherwise."""
+    guard = OutputGuard(out, claim_out_dir(out), keep)
+    with guard:
+        try:
+            return work()
+        except (KeyboardInterrupt, OSError):
+            raise
+        except BaseException:
+            guard.discard_new(keep=set())
+            raise
 
 
 def _gains_flag(p: argparse.ArgumentParser) -> None:
@@ -221,11 +247,19 @@ def _overrides(args: argparse.Namespace) -> dict:
             raise ScenarioError(f"--set {item}: {yaml_problem(exc)}") from None
     if args.controller:
         ov["controller.name"] = args.controller
-    if getattr(args, "gains", None):
+    if getattr(args, "gains", None) is not None:
+        if not args.gains.strip():
+            raise ScenarioError(f"--gains '': name a gain set ({', '.join(_builtin_sets())}) or a gains file")
         ov = {"controller.gains": _gains_spec(args.gains), **ov}
     if args.duration is not None:
         ov["duration"] = args.duration
     return ov
+
+
+def _builtin_sets() -> tuple[str, ...]:
+    from firmware_model import BUILTIN_SETS
+
+    return tuple(BUILTIN_SETS)
 
 
 def _gains_spec(value: str) -> str:
@@ -241,8 +275,7 @@ def _gains_spec(value: str) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from emulator.run.orchestrator import EXIT_OUTPUT, BadInput, RunOptions, run
-    from emulator.run.runfolder import OutputError
+    from emulator.run.orchestrator import BadInput, RunOptions, run
 
     sc = load_scenario(args.scenario, _overrides(args))
     logs = tuple(f.strip() for f in args.bus_log.split(",") if f.strip())
@@ -250,15 +283,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if bad or not logs:
         raise ScenarioError(f"--bus-log {args.bus_log}: allowed formats are blf, asc, log (comma-separated)")
     opts = RunOptions(interface=args.interface, channel=args.channel, lockstep=args.lockstep, viz=args.viz,
-                      out=args.out, progress=not args.quiet, bus_logs=logs, fail_on_faults=args.fail_on_faults)  # fmt: skip
+                      out=args.out, progress=not args.quiet, bus_logs=logs, fail_on_faults=args.fail_on_faults, wait=args.wait)  # fmt: skip
     try:
         out = run(sc, opts)
     except BadInput as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
         return 2
-    except OutputError as exc:
-        print(f"pmsm-hil: {exc}", file=sys.stderr)
-        return EXIT_OUTPUT
     print(out.summary.get("console", ""))
     print(f"run folder: {out.run_dir}")
     if out.status:
@@ -340,7 +370,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from emulator.study.engine import EngineError
 
     try:
-        folder = run_bench(opts)
+        folder = _writing_into(out, lambda: run_bench(opts))
     except EngineError as exc:
         raise ScenarioError(str(exc)) from None
     print(f"report: {folder / 'report.md'} (and report.html, results.json, results.csv, figures"
@@ -377,13 +407,29 @@ def cmd_tune(args: argparse.Namespace) -> int:
         cost = load_cost(args.cost)
     except CostError as exc:
         raise ScenarioError(str(exc)) from None
-    params = tuple(_items(args.params, "--params")) if args.params else ()
+    params = tuple(_items(args.params, "--params")) if args.params is not None else ()
     fix = {}
     for item in args.fix:
         name, eq, value = item.partition("=")
         if not eq or not name.strip():
             raise ScenarioError(f"--fix {item}: expected NAME=VALUE, e.g. --fix anti_windup=true")
+        if name.strip() in fix:
+            raise ScenarioError(f"--fix {item}: {name.strip()!r} is fixed twice")
         fix[name.strip()] = _yaml_value(value)
+    both = [n for n in params if n in fix]
+    if both:
+        raise ScenarioError(f"--fix {both[0]}=… and --params …{both[0]}…: a fixed parameter is not searched; "
+                            "name it in one of them")  # fmt: skip
+    twice = [n for n in dict.fromkeys(params) if params.count(n) > 1]
+    if twice:
+        raise ScenarioError(f"--params {args.params}: {twice[0]!r} is named twice")
+    if args.merge_into is not None:
+        from emulator.study.tune_report import check_merge_into
+
+        try:
+            check_merge_into(args.merge_into)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
     shown = ["pmsm-hil tune", args.controller, f"--trials {args.trials}", f"--seed {args.seed}",
              f"--sampler {args.sampler}", f"--start {args.start}", f"--cost {args.cost}",
              f"--scenarios {args.scenarios}", f"--batch {args.batch}"]  # fmt: skip
@@ -395,9 +441,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
                        seed=args.seed, sampler=args.sampler, start=start, params=params, fix=fix, batch=args.batch,
                        workers=args.workers, scheduler=args.scheduler, storage=args.storage, duration=args.duration,
                        progress=not args.quiet, command=" ".join(shown))  # fmt: skip
+    keep = () if args.storage else ("study.db", "study.db-journal", "study.db-wal", "study.db-shm")
     try:
-        res = tune(opts)
-        if args.merge_into:
+        res = _writing_into(out, lambda: tune(opts), keep)
+        if args.merge_into is not None:
             from emulator.study.tune_report import merge_gains
 
             merge_gains(res, opts, args.merge_into)
@@ -442,11 +489,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                             out=out, monte_carlo=args.monte_carlo, seed=args.seed, workers=args.workers,
                             scheduler=args.scheduler, duration=args.duration, progress=not args.quiet,
                             command="pmsm-hil sweep " + " ".join(sys.argv[2:]))  # fmt: skip
-        folder, rows, where = sweep(opts)
+        folder, rows, where = _writing_into(out, lambda: sweep(opts))
     except (SweepError, EngineError) as exc:
         raise ScenarioError(str(exc)) from None
     held = sum(1 for r in rows if r["held"])
-    print(f"{len(rows)} runs on {where}; {held} hold ±2 % and ±Imax")
+    diverged = sum(1 for r in rows if r.get("diverged"))
+    print(f"{len(rows)} runs on {where}; {held} hold ±2 % and ±Imax" + (f"; {diverged} diverged" if diverged else ""))
     print(f"report: {folder / 'report.md'} (and results.parquet, the figures)")
     return 0
 
@@ -470,7 +518,7 @@ def cmd_timing(args: argparse.Namespace) -> int:
                          command="pmsm-hil timing " + " ".join(sys.argv[2:]))  # fmt: skip
     try:
         check_options(opts)
-        status, _ = run_timing(opts)
+        status, _ = _writing_into(out, lambda: run_timing(opts))
     except (TimingCheckError, BusTimingError, FloorError) as exc:
         raise ScenarioError(str(exc)) from None
     print(f"report: {out / 'timing-report.md'} (and timing.json, floor-histogram.png, bus-histogram.png)")
@@ -521,6 +569,9 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
         return 2
+    except OutputError as exc:
+        print(f"pmsm-hil: {exc}", file=sys.stderr)
+        return EXIT_OUTPUT
     except KeyboardInterrupt:
         print("pmsm-hil: interrupted", file=sys.stderr)
         return 130

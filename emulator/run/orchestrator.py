@@ -33,9 +33,11 @@ from emulator.run import adapt
 from emulator.run.host import Host
 from emulator.run.leftovers import clean_leftovers
 from emulator.run.node_process import node_spec_json
-from emulator.run.runfolder import OutputError, discard_run_dir, make_run_dir, write_scenario
+from emulator.run.outdir import OutputError
+from emulator.run.runfolder import discard_run_dir, make_run_dir, write_scenario
 from emulator.run.scenario import Scenario
 from emulator.runtime import knobs
+from emulator.runtime.cpu_claim import CpuBusyError, CpuClaim, claim_cpus, release_cpus
 from emulator.runtime.isolation import Isolation, format_cpu_list, isolate_cpu, restore
 from emulator.runtime.lifeline import STOP_SIGNALS, die_with_parent
 from emulator.runtime.realtime import NODE_FIFO_PRIORITY, pick_ctrl_cpu, pick_rt_cpu
@@ -62,6 +64,7 @@ class RunOptions:
     bus_logs: tuple[str, ...] = ("blf",)  # traffic log formats: blf, asc (Vector), log (candump -l)
     controller: str = "controller"  # "scripted": the scripted source answers instead (plant-alone runs)
     fail_on_faults: str = "auto"  # auto | always | never (emulator/analysis/verdict.py)
+    wait: bool = False  # a real-time run whose CPUs another run holds waits for it (else: refused)
 
 
 @dataclass
@@ -262,11 +265,31 @@ def run(sc: Scenario, opts: RunOptions) -> RunOutcome:
     """Run one scenario (paced pair, or lockstep) and write its run folder."""
     _check_memory(sc, opts)
     interface, channel, bus_choice, claim = _open_bus_choice(sc, opts)
+    cpus: list[CpuClaim] = []
     try:
+        cpus = _claim_cpus(sc, opts)
         return _run_claimed(sc, opts, interface, channel, bus_choice)
     finally:
+        release_cpus(cpus)
         if claim is not None:
             claim.release()
+
+
+def _claim_cpus(sc: Scenario, opts: RunOptions) -> list[CpuClaim]:
+    """The CPUs the real-time pair paces on, claimed for the run (emulator/runtime/cpu_claim.py):
+    held by another run, they are refused as bad input (before any file exists), or waited for
+    with ``opts.wait``. A lockstep run claims none."""
+    if opts.lockstep:
+        return []
+    rt_cpu = pick_rt_cpu(sc.realtime.cpu)
+
+    def waiting(cpu: int, pid: str) -> None:
+        print(f"waiting for CPU {cpu}: another pmsm-hil real-time run (pid {pid}) holds it", file=sys.stderr, flush=True)
+
+    try:
+        return claim_cpus((rt_cpu, pick_ctrl_cpu(rt_cpu)), wait=opts.wait, on_wait=waiting)
+    except (CpuBusyError, PrivateFolderError) as exc:
+        raise BadInputError(str(exc)) from None
 
 
 def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | None,

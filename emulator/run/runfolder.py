@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import yaml
 
+from emulator.run.outdir import OutputError
 from emulator.run.scenario import Scenario
 from viz.signals import stored_name, units
 
@@ -28,11 +29,6 @@ INT_COLUMNS = {
     "k", "speed_raw", "angle_raw", "id_raw", "iq_raw", "cmd_seq", "late", "drive_state", "missed_periods",
     "overruns", "rx_frames", "rx_bad", "tx_dropped", "faults_injected",
 }  # fmt: skip
-
-
-class OutputError(Exception):
-    """The run folder cannot be made or written (a file for a folder, /proc, read-only, a full
-    disk); ``str()`` is the one line shown to the user."""
 
 
 def make_run_dir(base: str | Path, sc: Scenario) -> Path:

@@ -13,6 +13,7 @@ import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 from distributed import WorkerPlugin
@@ -40,18 +41,44 @@ class Engine:
         ``bar`` (a tqdm) is advanced as jobs finish. A job that raises re-raises here."""
         from distributed import as_completed
 
-        futures = self.client.map(fn, list(jobs), pure=False)
+        futures = self.client.map(_OSErrorsAsValues(fn), list(jobs), pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         out: list[Any] = [None] * len(futures)
         try:
             for fut in as_completed(futures, loop=self.client.loop):
-                out[index[fut.key]] = fut.result()
+                res = fut.result()
+                if isinstance(res, _RaisedOSError):
+                    raise OSError(res.errno, res.strerror, res.filename)
+                out[index[fut.key]] = res
                 if bar is not None:
                     bar.update()
         except BaseException:
             self.client.cancel(futures)
             raise
         return out
+
+
+@dataclass(frozen=True)
+class _RaisedOSError:
+    """An OSError a job raised (a full disk under a worker's figure), carried back as a value: the
+    host raises it again, for the verb's output contract, and no worker logs a traceback of it."""
+
+    errno: int | None
+    strerror: str | None
+    filename: str | None
+
+
+@dataclass(frozen=True)
+class _OSErrorsAsValues:
+    """``fn``, with an OSError it raises returned as :class:`_RaisedOSError` (picklable for Dask)."""
+
+    fn: Callable[..., Any]
+
+    def __call__(self, job: Any) -> Any:
+        try:
+            return self.fn(job)
+        except OSError as exc:
+            return _RaisedOSError(exc.errno, exc.strerror, None if exc.filename is None else str(exc.filename))
 
 
 class DieWithDriver(WorkerPlugin):
@@ -76,6 +103,46 @@ def check_scheduler_address(address: str) -> str:
     return address
 
 
+def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> dict[str, Any]:
+    """Ask the server at ``address`` who it is, the way Dask's own comms do, within ``timeout``
+    seconds in all: a server that accepts but does not answer (or answers as something else than
+    a Dask scheduler) is refused instead of hanging the command. Returns its identity. Raises
+    EngineError."""
+    import asyncio
+    import socket
+
+    from distributed.comm import connect
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    scheme, where = parse_address(address)
+    if scheme == "tcp":  # a refused or unresolvable address is told apart from a silent server
+        try:
+            socket.create_connection(parse_host_port(where), timeout=timeout).close()
+        except OSError as exc:
+            raise EngineError(f"--scheduler {address}: cannot reach the Dask scheduler "
+                              f"({type(exc).__name__}: {exc.strerror or exc})") from None  # fmt: skip
+
+    async def ask() -> Any:
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        ident = asyncio.run(asyncio.wait_for(ask(), timeout))
+    except TimeoutError:
+        raise EngineError(f"--scheduler {address}: no answer as a Dask scheduler within {timeout:g} s") from None
+    except (OSError, ValueError, TypeError, RuntimeError) as exc:  # refused, unresolvable, not Dask's wire format
+        raise EngineError(f"--scheduler {address}: cannot reach the Dask scheduler "
+                          f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None  # fmt: skip
+    if not isinstance(ident, dict) or ident.get("type") != "Scheduler":
+        what = ident.get("type") if isinstance(ident, dict) else type(ident).__name__
+        raise EngineError(f"--scheduler {address}: answers as {what!r}, not as a Dask scheduler")
+    return ident
+
+
 @contextmanager
 def open_engine(workers: int = 0, scheduler: str | None = None) -> Iterator[Engine]:
     """The engine for one command: a LocalCluster of ``workers`` processes (0 = the CPUs), or
@@ -84,6 +151,7 @@ def open_engine(workers: int = 0, scheduler: str | None = None) -> Iterator[Engi
 
     if scheduler:
         check_scheduler_address(scheduler)
+        probe_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:

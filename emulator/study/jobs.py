@@ -21,7 +21,10 @@ class RunJob:
 
 
 def run_job(job: RunJob) -> dict[str, Any]:
-    """{"metrics": the run's flat metrics row, "signals": figure signals or None}."""
+    """{"metrics": the run's flat metrics row, "signals": figure signals or None}. A run whose plant
+    or law diverges (a signal not finite) is a row too: ``diverged`` holds the reason, ``finite``
+    is False and the indices are absent, so a study records the case and goes on."""
+    from emulator.analysis.metrics import MetricsError
     from emulator.run.lockstep import lockstep_signals
     from emulator.run.scenario import load_scenario
     from emulator.study.cases import Case, reduce_run
@@ -29,7 +32,13 @@ def run_job(job: RunJob) -> dict[str, Any]:
     sc = load_scenario(job.scenario, job.overrides)
     sig = lockstep_signals(sc, interface="loopback")
     case = Case(sc.controller.name, job.gains_label, job.gains_label, job.scenario)
-    r = reduce_run(case, sc, sig)
+    try:
+        r = reduce_run(case, sc, sig)
+    except MetricsError as exc:
+        reason = str(exc).removeprefix("compute_metrics: ")
+        row = {"controller": sc.controller.name, "gains": job.gains_label, "finite": False, "diverged": reason,
+               "in_band": False, "in_current": False, **job.tags}  # fmt: skip
+        return {"metrics": row, "signals": None}
     if job.shares:
         from emulator.analysis.term_shares import term_shares
 

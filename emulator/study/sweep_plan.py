@@ -76,6 +76,9 @@ def parse_vary(text: str, monte_carlo: bool) -> Vary:
     parts = spec.split(":")
     if len(parts) not in (2, 3) or (len(parts) == 2 and not monte_carlo):
         raise SweepError(f"--vary {text}: expected LO:HI:N (N grid points){' or LO:HI' if monte_carlo else ''}")
+    if len(parts) == 3 and monte_carlo:
+        raise SweepError(f"--vary {text}: with --monte-carlo the draws are uniform in LO:HI; a grid count N "
+                         "means nothing there (give LO:HI, or leave --monte-carlo out for a grid)")  # fmt: skip
     try:
         lo, hi = float(parts[0]), float(parts[1])
         n = int(parts[2]) if len(parts) == 3 else None

@@ -53,8 +53,9 @@ def _fmt(v: float) -> str:
 
 
 def controller_table(rows: list[dict[str, Any]], controllers: list[str], gains: list[str]) -> list[str]:
-    head = "| controller | gains | runs | holds ±2 % and ±Imax | " + " | ".join(f"{lab} median / worst" for _, lab in INDICES) + " |"
-    lines = [head, "|---|---|---:|---:|" + "---:|" * len(INDICES)]
+    head = ("| controller | gains | runs | holds ±2 % and ±Imax | diverged | "
+            + " | ".join(f"{lab} median / worst" for _, lab in INDICES) + " |")  # fmt: skip
+    lines = [head, "|---|---|---:|---:|---:|" + "---:|" * len(INDICES)]
     for g in gains:
         for c in controllers:
             sel = [r for r in rows if r["controller"] == c and r["gains"] == g]
@@ -66,8 +67,19 @@ def controller_table(rows: list[dict[str, Any]], controllers: list[str], gains: 
                 v = _values(sel, col)
                 ok = v[np.isfinite(v)]
                 cells.append("–" if not len(ok) else f"{_fmt(float(np.median(ok)))} / {_fmt(float(np.max(ok)))}")
-            lines.append(f"| {c} | {g} | {len(sel)} | {100 * held:.0f} % | " + " | ".join(cells) + " |")
+            diverged = sum(1 for r in sel if r.get("diverged"))
+            lines.append(f"| {c} | {g} | {len(sel)} | {100 * held:.0f} % | {diverged} | " + " | ".join(cells) + " |")
     return lines
+
+
+def diverged_list(rows: list[dict[str, Any]], keys: list[str]) -> list[str]:
+    """One line per diverged run: its controller, gains, the varied values and the reason."""
+    out = []
+    for r in rows:
+        if r.get("diverged"):
+            at = ", ".join(f"{k} = {r[k]:.4g}" for k in keys if isinstance(r.get(k), (int, float)))
+            out.append(f"- {r['controller']} ({r['gains']}) at {at}: {r['diverged']}")
+    return out
 
 
 def nominal_value(opts: SweepOptions, key: str) -> float | None:
@@ -191,6 +203,8 @@ def write_report(opts: SweepOptions, rows: list[dict[str, Any]], where: str) -> 
         "",
         *controller_table(rows, controllers, gains),
         "",
+        *(["## Diverged runs", "", "A run diverges when the plant's or the law's state leaves the finite numbers; "
+           "it holds nothing and has no indices.", "", *diverged_list(rows, keys), ""] if any(r.get("diverged") for r in rows) else []),
         "## Figures",
         "",
         *[f"![{p.stem}]({p.name})" for p in figs],

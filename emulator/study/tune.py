@@ -14,7 +14,9 @@ condition kept in its user attributes.
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import shutil
 import warnings
 from pathlib import Path
@@ -49,11 +51,13 @@ def open_storage(url: str) -> Any:
             path = Path(url.removeprefix("journal:")).expanduser()
             if not path.parent.is_dir():
                 raise TuneError(f"--storage {url}: the folder {path.parent} does not exist")
+            check_storage_file(url, path, journal=True)
             return JournalStorage(JournalFileBackend(str(path)))
         if url.startswith("sqlite:///"):
             path = Path(url.removeprefix("sqlite:///"))
             if not path.parent.is_dir():
                 raise TuneError(f"--storage {url}: the folder {path.parent} does not exist")
+            check_storage_file(url, path, journal=False)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 30}} if url.startswith("sqlite") else {})
@@ -61,8 +65,50 @@ def open_storage(url: str) -> Any:
         raise
     except (optuna.exceptions.StorageInternalError, ImportError, ValueError, OSError) as exc:
         raise TuneError(f"--storage {url}: cannot open the study storage ({_first_line(exc)})") from None
-    except Exception as exc:  # SQLAlchemy's own errors (bad URL, no server, no driver)
+    except Exception as exc:  # SQLAlchemy's own errors (bad URL, no server, no driver, a full disk)
+        if "disk is full" in str(exc):  # SQLite's SQLITE_FULL: the output contract's, not bad input
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), url.removeprefix("sqlite:///")) from None
         raise TuneError(f"--storage {url}: cannot open the study storage ({type(exc).__name__}: {_first_line(exc)})") from None
+
+
+OPTUNA_TABLES = frozenset({"studies", "trials", "version_info"})  # what every Optuna RDB storage holds
+
+
+def check_storage_file(url: str, path: Path, *, journal: bool) -> None:
+    """Refuse, without writing to it, a storage file that is not Optuna's: a journal whose first
+    line is not a journal record, a file that is not an SQLite database, or an SQLite database
+    without Optuna's tables (another program's). A missing or empty file is a new storage."""
+    if not path.exists():
+        return
+    if not path.is_file():
+        raise TuneError(f"--storage {url}: {path} is not a regular file")
+    if path.stat().st_size == 0:
+        return
+    kept = "it is left untouched; name a new file or an Optuna storage"
+    if journal:
+        with path.open("rb") as f:
+            first = f.readline(1 << 20)
+        try:
+            ok = "op_code" in json.loads(first)
+        except (ValueError, TypeError, UnicodeDecodeError):
+            ok = False
+        if not ok:
+            raise TuneError(f"--storage {url}: {path} is not an Optuna journal (its first line is no journal record); {kept}")
+        return
+    import sqlite3
+
+    try:
+        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        finally:
+            con.close()
+    except sqlite3.Error as exc:
+        raise TuneError(f"--storage {url}: {path} is not an SQLite database ({exc}); {kept}") from None
+    if tables and not tables >= OPTUNA_TABLES:
+        shown = ", ".join(sorted(tables)[:5]) + (", …" if len(tables) > 5 else "")
+        raise TuneError(f"--storage {url}: {path} is another program's SQLite database (tables {shown}), "
+                        f"not an Optuna storage; {kept}")  # fmt: skip
 
 
 def _first_line(exc: BaseException) -> str:
@@ -167,7 +213,6 @@ def tune(opts: TuneOptions) -> TuneResult:
     EngineError for an engine that cannot be reached; KeyboardInterrupt leaves the storage
     resumable."""
     import optuna
-    from tqdm import tqdm
 
     from emulator.study.engine import open_engine
     from firmware_model import GainsError, gain_set
@@ -188,32 +233,57 @@ def tune(opts: TuneOptions) -> TuneResult:
     x0 = {d.name: d.clamp(start_gains[d.name]) for d in space}
     settings = settings_of(opts, space, start_gains)
 
-    with open_engine(opts.workers, opts.scheduler) as engine:  # reached before anything is written
-        study = _open_study(opts, space, x0, settings)
-        refs = engine.run(run_job, jobs_for(opts, start_gains, "start", True) + jobs_for(opts, paper_gains, "paper", True))
-        n_sc = len(opts.scenarios)
-        start = reference(opts, "start", start_gains, refs[:n_sc])
-        paper = reference(opts, "paper", paper_gains, refs[n_sc:])
-        if not study.trials:
-            study.enqueue_trial(x0)
-        done = sum(1 for t in study.get_trials(deepcopy=False) if t.state.is_finished())
-        bar = tqdm(total=opts.trials, initial=min(done, opts.trials), desc=f"tune {opts.controller}", unit="trial",
-                   disable=not opts.progress, leave=False)  # fmt: skip
-        try:
-            _run_batches(study, opts, engine, space, dists, x0, start_gains, bar)
-        finally:
-            bar.close()
-        best_t = study.best_trial
-        best_gains = gains_of(opts.controller, start_gains, best_t.params)
-        best = reference(opts, "tuned", best_gains, engine.run(run_job, jobs_for(opts, best_gains, "tuned", True)))
-        where = engine.where
-    trials = study.get_trials(deepcopy=False)
-    pruned = sum(1 for t in trials if t.state == optuna.trial.TrialState.PRUNED)
-    result = TuneResult(opts.out, best, start, paper, best_t.number, len(trials), pruned, where)
+    claim = claim_storage(storage_url(opts))
+    try:
+        with open_engine(opts.workers, opts.scheduler) as engine:  # reached before anything is written
+            result, study = _tune_on(engine, opts, space, dists, x0, settings, start_gains, paper_gains)
+    finally:
+        claim.release()
     from emulator.study.tune_report import write_outputs
 
     write_outputs(result, study, opts, space)
     return result
+
+
+def claim_storage(url: str) -> Any:
+    """One tune per study storage at a time (canbus/claim.py's lock, named after the storage): a
+    second tune on it would interleave its trials with the first's and change what a seed gives.
+    Raises TuneError naming the holder."""
+    from canbus.claim import Claim, ClaimBusyError, PrivateFolderError
+
+    try:
+        return Claim("study", url, f"--storage {url}: another pmsm-hil tune (pid {{pid}}) is running this study; one tune "
+                     "per storage at a time: wait for it, or give this one its own --out or --storage")  # fmt: skip
+    except (ClaimBusyError, PrivateFolderError) as exc:
+        raise TuneError(str(exc)) from None
+
+
+def _tune_on(engine: Any, opts: TuneOptions, space: list[Dim], dists: dict, x0: dict[str, float],
+             settings: dict[str, Any], start_gains: dict[str, Any], paper_gains: dict[str, Any]) -> tuple[TuneResult, Any]:  # fmt: skip
+    """The tune's references and trials on ``engine``, once its storage is claimed: (result, study)."""
+    import optuna
+    from tqdm import tqdm
+
+    study = _open_study(opts, space, x0, settings)
+    refs = engine.run(run_job, jobs_for(opts, start_gains, "start", True) + jobs_for(opts, paper_gains, "paper", True))
+    n_sc = len(opts.scenarios)
+    start = reference(opts, "start", start_gains, refs[:n_sc])
+    paper = reference(opts, "paper", paper_gains, refs[n_sc:])
+    if not study.trials:
+        study.enqueue_trial(x0)
+    done = sum(1 for t in study.get_trials(deepcopy=False) if t.state.is_finished())
+    bar = tqdm(total=opts.trials, initial=min(done, opts.trials), desc=f"tune {opts.controller}", unit="trial",
+               disable=not opts.progress, leave=False)  # fmt: skip
+    try:
+        _run_batches(study, opts, engine, space, dists, x0, start_gains, bar)
+    finally:
+        bar.close()
+    best_t = study.best_trial
+    best_gains = gains_of(opts.controller, start_gains, best_t.params)
+    best = reference(opts, "tuned", best_gains, engine.run(run_job, jobs_for(opts, best_gains, "tuned", True)))
+    trials = study.get_trials(deepcopy=False)
+    pruned = sum(1 for t in trials if t.state == optuna.trial.TrialState.PRUNED)
+    return TuneResult(opts.out, best, start, paper, best_t.number, len(trials), pruned, engine.where), study
 
 
 def _open_study(opts: TuneOptions, space: list[Dim], x0: dict[str, float], settings: dict[str, Any]) -> Any:

@@ -43,6 +43,30 @@ def write_gains(result: TuneResult, opts: TuneOptions, path: Path) -> Path:
     return write_gains_file(path, {opts.controller: result.best.gains}, "\n".join(lines))
 
 
+def check_merge_into(path: Path) -> None:
+    """Refuse, before the first trial, a ``--merge-into`` file the tune could not merge into: a
+    folder that does not exist or cannot be written, a file that is not a gains file. Raises
+    ValueError with the line for the user."""
+    import os
+
+    from firmware_model.gain_sets import read_gains_file
+    from firmware_model.laws import validate_params
+
+    parent = path.absolute().parent
+    if not parent.is_dir():
+        raise ValueError(f"--merge-into {path}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--merge-into {path}: the folder {parent} is not writable")
+    if path.exists():
+        if not path.is_file():
+            raise ValueError(f"--merge-into {path}: not a regular file")
+        try:
+            for name, m in read_gains_file(path).items():
+                validate_params(name, {k: v for k, v in m.items() if k != "base"})
+        except (ValueError, OSError) as exc:
+            raise ValueError(f"--merge-into {path}: not a gains file this tune can merge into ({exc})") from None
+
+
 def merge_gains(result: TuneResult, opts: TuneOptions, path: Path) -> Path:
     """Put the tuned controller into the gains file ``path`` (made if missing): its mapping and
     its header line replaced, the other controllers and their lines kept."""

@@ -279,10 +279,17 @@ def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
     data = {"schema": SCHEMA, "command": opts.command, "started": started, "seconds": opts.seconds,
             "period_us": opts.period_us, "cpus": cpus, "stages": stages}  # fmt: skip
     from emulator.runtime import knobs
+    from emulator.runtime.cpu_claim import CpuBusyError, claim_cpus, release_cpus
 
+    try:  # the floor and the bus stages spin on these CPUs: no real-time run may share them meanwhile
+        claims = claim_cpus(cpus)
+    except CpuBusyError as exc:
+        raise TimingCheckError(str(exc)) from None
     holds: list[knobs.Hold] = []
     try:
         for name, stage in plan:
+            if name == "pair":
+                release_cpus(claims)  # the pair's run claims them itself
             if name == "floor":
                 holds = _hold_knobs(cpus)
                 data["kernel_knobs"] = {h.knob.name: h.report() for h in holds}
@@ -295,6 +302,7 @@ def run_timing(opts: TimingOptions) -> tuple[int, dict[str, Any]]:
             write_outputs(opts.out, data)
         raise
     finally:
+        release_cpus(claims)
         for h in holds:
             knobs.release(h)
         if holds:

@@ -23,12 +23,12 @@ def _run(out, *args):
 
 
 def test_two_runs_started_at_once_each_take_their_own_channel(tmp_path):
-    """Four real-time processes on two CPUs: both runs are slow and trip their watchdogs (so
-    their faults may not fail the exit code), but neither sees the other."""
+    """Two real-time runs started at once with --wait: one waits for the other's CPUs, and each
+    takes its own channel, so neither sees the other."""
     env_free = {k: v for k, v in os.environ.items() if not k.startswith("CAN_")}  # no python-can default
     procs = [subprocess.Popen([sys.executable, "-m", "emulator.cli", "run", "paper_dist", "--viz", "off", "--duration",
                                "1", "--interface", "unixcan", "--out", str(tmp_path / f"r{i}"), "--quiet",
-                               "--fail-on-faults", "never"], cwd=REPO, env=env_free,
+                               "--fail-on-faults", "never", "--wait"], cwd=REPO, env=env_free,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]  # fmt: skip
     outs = [p.communicate(timeout=300) for p in procs]
     channels = []

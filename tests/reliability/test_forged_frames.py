@@ -13,6 +13,7 @@ import pyarrow.parquet as pq
 
 from canbus import frames
 from canbus.e2e import SequenceWindow
+from canbus.frames import NodeState
 from tests.pair.test_pair import _start, _wait_running, channel
 
 
@@ -93,10 +94,14 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
     checks = faults["controller"]["sequence_checks"]
     assert checks["SpeedFeedback"]["out_of_window"] >= 1
     assert checks["CurrentFeedback"]["out_of_window"] >= 1
-    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "w", "w_ref", "late"]).to_pydict()
-    t, w, w_ref, late = (np.asarray(sig[c], dtype=float) for c in ("t", "w", "w_ref", "late"))
-    after = t > 0.3
-    # the speed stays on its reference (a steered run ran to -247 rad/s); the median, because on a
-    # noisy machine a 1 ms preemption trips the drive's watchdog now and then, forged frames or not
-    assert np.nanmedian(np.abs(w[after] - w_ref[after])) < 1.0  # w_ref: NaN where no sample was answered
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "w", "w_ref", "late", "drive_state"]).to_pydict()
+    t, w, w_ref, late, state = (np.asarray(sig[c], dtype=float) for c in ("t", "w", "w_ref", "late", "drive_state"))
+    # judged while the drive runs: on a loaded machine a preemption can trip the drive's watchdog
+    # (safe, then gates off for good), forged frames or not, and a motor without torque leaves its
+    # reference under the load; a steered run leaves it while the drive runs (it ran to -247 rad/s)
+    driven = (t > 0.3) & (state == NodeState.RUNNING)
+    assert driven.sum() >= 1000, f"the drive ran only {driven.sum()} ticks after 0.3 s: {faults['plant'].get('events')}"
+    # the median: a return from safe takes a millisecond or two to catch up
+    assert np.nanmedian(np.abs(w[driven] - w_ref[driven])) < 1.0  # w_ref: NaN where no sample was answered
+    after = driven
     assert late[after].mean() < 0.2  # the controller kept answering the real samples

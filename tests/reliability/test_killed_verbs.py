@@ -88,3 +88,37 @@ def test_a_killed_study_verb_leaves_no_process_and_says_so(tmp_path, verb, sig, 
     assert "Traceback" not in err, err
     lines = [ln for ln in err.strip().splitlines() if ln.startswith("pmsm-hil:")]
     assert len(lines) == 1 and "interrupted" in lines[0], err
+
+
+def _handles(pid: int, sig: int) -> bool:
+    """Whether ``pid`` has a handler installed for ``sig`` (SigCgt of /proc/PID/status)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (sig - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("after_s", [0.0, 0.05, 0.15, 0.3])
+def test_an_interrupt_while_the_command_line_loads_is_one_line(tmp_path, sig, after_s):
+    """From the console script's first line on (seen as its SIGHUP handler: Python installs none
+    of its own), an interrupt while numpy, pydantic and the firmware load ends the command with
+    one line and status 130, never a KeyboardInterrupt traceback from the middle of an import."""
+    script = Path(sys.executable).with_name("pmsm-hil")
+    if not script.is_file():
+        pytest.skip("the pmsm-hil console script is not installed next to this interpreter")
+    p = subprocess.Popen([str(script), "tune", "conventional", "--out", str(tmp_path / "out"), "--quiet"],
+                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    end = time.monotonic() + 30
+    while not _handles(p.pid, signal.SIGHUP) and p.poll() is None and time.monotonic() < end:
+        time.sleep(0.0005)
+    assert p.poll() is None, "the command ended before it could be interrupted"
+    time.sleep(after_s)
+    p.send_signal(sig)
+    _out, err = p.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    assert p.returncode == 130, (p.returncode, err)
+    assert [ln for ln in err.strip().splitlines() if ln.startswith("pmsm-hil:")] == ["pmsm-hil: interrupted"], err
