@@ -27,7 +27,7 @@ from typing import Any
 import can
 
 from canbus import frames
-from canbus.auth import RunControlGuard
+from canbus.auth import RunControlGuard, StatusGuard, sign
 from canbus.e2e import SequenceWindow
 from canbus.frames import CommandFlag, FaultBit, NodeState, RunCommand
 from firmware_model.factory import make_controller
@@ -139,7 +139,9 @@ class ControllerNode:
         self.rx_left_by_id: dict[str, int] = {}  # the same, by CAN ID
         self.status_counter = 0
         self.stop_requested = False
-        self.run_control = RunControlGuard()  # the runner gives it the run key (canbus/auth.py)
+        self.run_control = RunControlGuard()  # the runner gives these the run key (canbus/auth.py)
+        self.peer_status = StatusGuard(frames.PLANT_STATUS.frame_id)
+        self.status_key: bytes | None = None  # signs ControllerStatus
         self.t0_ns = 0
         self.events: list[tuple[int, str]] = []
 
@@ -195,9 +197,11 @@ class ControllerNode:
                 self.cur_k = k
                 self.iq_q16 = iq_raw << self.iq_shift
         elif fid == frames.PLANT_STATUS.frame_id:
-            if msg.dlc >= 1:
+            if self.peer_status.accept(msg.data, msg.dlc):
                 self.plant_state = msg.data[0]
                 self.last_plant_status_ns = t_recv_ns
+            else:
+                self.rx_bad += 1  # not the run's plant (no run-key MAC) or a replay
         elif fid == frames.RUN_CONTROL.frame_id:
             if self.run_control.accept(msg.data, msg.dlc) and msg.data[0] == RunCommand.STOP:
                 self.stop_requested = True
@@ -280,10 +284,9 @@ class ControllerNode:
         faults = self.faults | (int(FaultBit.SATURATION) if sat else 0)
         if self.last_plant_status_ns and time.monotonic_ns() - self.last_plant_status_ns > self.plant_heartbeat_ns:
             faults |= int(FaultBit.HEARTBEAT_LOST)
-        miss = min(self.missing_current + self.stale_samples + self.feedback_timeouts, 0xFFFF)
-        self._cst.struct.pack_into(
-            self.msg_status.data, 0, self.state, faults, self.status_counter, 0, min(sat, 0xFFFF), miss
-        )
+        miss = min(self.missing_current + self.stale_samples + self.feedback_timeouts, 0xFF)  # saturating
+        self._cst.struct.pack_into(self.msg_status.data, 0, self.state, faults, self.status_counter, miss, 0)
+        sign(self.msg_status.data, self.status_key, self._cst.frame_id)
         self._send(self.msg_status, max(self.last_k, 0))
 
     def on_silence(self) -> None:
@@ -315,6 +318,7 @@ class ControllerNode:
             "missing_current_feedback": self.missing_current,
             "stale_samples": self.stale_samples,
             "rx_run_control_rejected": self.run_control.rejected,
+            "rx_status_rejected": self.peer_status.rejected,
             "sequence_checks": {"SpeedFeedback": self.speed_seq.counters(),
                                 "CurrentFeedback": self.current_seq.counters()},
             "feedback_timeouts": self.feedback_timeouts,

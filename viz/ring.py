@@ -306,6 +306,15 @@ class TelemetryRing:
             start += drop
         return end, rows, start - cursor
 
+    def latest(self, column: int) -> float | None:
+        """The value in column index ``column`` of the last committed row (None: no row yet). A
+        reader's glance, not a read: a row being overwritten meanwhile needs a lapped ring, which
+        the newest row of a ring with more than one slot never is."""
+        end = int(self._hdr[_I_COUNT])
+        if end == 0:
+            return None
+        return float(self._data[(end - 1) % self.capacity, column])
+
     def column_index(self, name: str) -> int:
         """Index of column `name` (RingError if absent)."""
         try:

@@ -31,6 +31,7 @@ from canbus.bus import refresh_peers
 from canbus.busload import classical_frame_bits
 from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK, seq_unwrap
 from emulator.analysis.timing_stats import histogram, summary
+from emulator.runtime.lifeline import die_with_parent
 from emulator.runtime.realtime import configure_process
 
 PING = SPEED_FEEDBACK.frame_id
@@ -83,7 +84,8 @@ def pong_main(interface: str, channel: str, cpu: int | None) -> int:
 def _start_peer(interface: str, channel: str, cpu: int | None) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "emulator.analysis.bus_timing", "--pong", "--interface", interface,
            "--channel", channel] + (["--cpu", str(cpu)] if cpu is not None else [])  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=die_with_parent())  # a killed caller takes it along  # fmt: skip
     line = proc.stdout.readline().strip() if proc.stdout else ""
     if line != READY:
         proc.kill()

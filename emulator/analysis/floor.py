@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from emulator.analysis.timing_stats import histogram, summary
+from emulator.runtime.lifeline import die_with_parent
 from emulator.runtime.realtime import configure_process, current_sched_info
 
 N_LISTED = 20  # first losses listed, and largest losses listed
@@ -219,7 +220,8 @@ def start_floor_subprocess(
     cmd += ["--shape", shape, "--spin-us", repr(float(spin_us))]
     if fifo_priority is not None:
         cmd += ["--fifo", str(fifo_priority)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=die_with_parent())  # a killed caller takes it along  # fmt: skip
     if wait_started:
         line = proc.stderr.readline() if proc.stderr else ""
         if line.strip() != _STARTED:
@@ -236,6 +238,10 @@ def collect_floor(proc: subprocess.Popen, timeout_s: float | None = None) -> dic
         proc.kill()
         proc.communicate()
         raise FloorError(f"floor: subprocess {proc.pid} did not finish within {timeout_s} s") from None
+    except BaseException:  # interrupted: the measurement ends with its caller
+        proc.kill()
+        proc.wait()
+        raise
     if proc.returncode != 0:
         last = (err.strip().splitlines() or ["(no message)"])[-1]
         raise FloorError(f"floor: subprocess exited with {proc.returncode}: {last}")
@@ -285,7 +291,7 @@ def start_duty_subprocess(cpu: int | None, seconds: float, period_us: float = 10
            "--duty-busy-us", repr(float(busy_us))]  # fmt: skip
     if cpu is not None:
         cmd += ["--cpu", str(cpu)]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=die_with_parent())
 
 
 def main(argv: list[str] | None = None) -> int:

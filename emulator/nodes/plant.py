@@ -19,7 +19,7 @@ from typing import Any
 import can
 
 from canbus import frames
-from canbus.auth import RunControlGuard
+from canbus.auth import RunControlGuard, StatusGuard, sign
 from canbus.faults import injected_count
 from canbus.frames import DriveFlag, FaultBit, NodeState, RunCommand
 from emulator.physics import kernel
@@ -108,7 +108,9 @@ class PlantNode:
         self.final_drive_state: int | None = None
         self.safe_since = -1
         self.reenable_requested = False
-        self.run_control = RunControlGuard()  # the runner gives it the run key (canbus/auth.py)
+        self.run_control = RunControlGuard()  # the runner gives these the run key (canbus/auth.py)
+        self.peer_status = StatusGuard(frames.CONTROLLER_STATUS.frame_id)
+        self.status_key: bytes | None = None  # signs PlantStatus
         self.faults = 0
         self._status_now = False  # the state changed: PlantStatus goes out this tick
         self.events: list[tuple[int, str]] = []  # (tick, text): watchdog trips, re-enables, ...
@@ -277,8 +279,11 @@ class PlantNode:
     def _other_frame(self, k: int, fid: int, msg: can.Message) -> None:
         """A received frame that is not a current command: heartbeat, run control or foreign."""
         if fid == frames.CONTROLLER_STATUS.frame_id:
-            self.rx_status_frames += 1
-            self.last_ctrl_status_k = k
+            if self.peer_status.accept(msg.data, msg.dlc):
+                self.rx_status_frames += 1
+                self.last_ctrl_status_k = k
+            else:
+                self.rx_bad += 1  # not the run's controller (no run-key MAC) or a replay
         elif fid == frames.RUN_CONTROL.frame_id:
             self.rx_run_control += 1
             if self.run_control.accept(msg.data, msg.dlc):
@@ -366,12 +371,10 @@ class PlantNode:
     def _send_status(self, k: int, t_s: float) -> None:
         self._status_now = False
         self.status_counter = (self.status_counter + 1) & 0xFF
-        sat = min(self.plant.clamp_count + self.plant.sensors.clips, 0xFFFF)
-        miss = min(self.late_commands + self.overruns, 0xFFFF)
+        miss = min(self.late_commands + self.overruns, 0xFF)  # saturating: the report holds the count
         faults = self.faults | (int(FaultBit.OVERRUN) if self.overruns else 0)
-        self._pst.struct.pack_into(
-            self.msg_status.data, 0, self.state, faults, self.status_counter, 0, sat, miss
-        )
+        self._pst.struct.pack_into(self.msg_status.data, 0, self.state, faults, self.status_counter, miss, 0)
+        sign(self.msg_status.data, self.status_key, self._pst.frame_id)
         self._send(self.msg_status, k, t_s)
         self.tx_status_frames += 1
 
@@ -416,6 +419,7 @@ class PlantNode:
             "rx_stale_or_duplicate": self.rx_stale,
             "rx_run_control": self.rx_run_control,
             "rx_run_control_rejected": self.run_control.rejected,
+            "rx_status_rejected": self.peer_status.rejected,
             "tx_status_frames": self.tx_status_frames,
             "tx_errors": self.tx_errors,
             "tx_dropped": getattr(self.bus, "tx_dropped", 0),

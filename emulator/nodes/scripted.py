@@ -16,7 +16,7 @@ from typing import Any
 import can
 
 from canbus import frames
-from canbus.auth import RunControlGuard
+from canbus.auth import RunControlGuard, StatusGuard, sign
 from canbus.frames import NodeState, RunCommand
 from viz.signals import controller_columns
 
@@ -51,7 +51,9 @@ class ScriptedSource:
         self.status_counter = 0
         self.state = NodeState.READY
         self.stop_requested = False
-        self.run_control = RunControlGuard()  # the runner gives it the run key (canbus/auth.py)
+        self.run_control = RunControlGuard()  # the runner gives these the run key (canbus/auth.py)
+        self.peer_status = StatusGuard(frames.PLANT_STATUS.frame_id)
+        self.status_key: bytes | None = None  # signs ControllerStatus
         self._cmd = frames.CURRENT_COMMAND
         self._speed = frames.SPEED_FEEDBACK
         self._status = frames.CONTROLLER_STATUS
@@ -106,7 +108,8 @@ class ScriptedSource:
 
     def send_status(self) -> None:
         self.status_counter = (self.status_counter + 1) & 0xFF
-        self._status.struct.pack_into(self.msg_status.data, 0, self.state, 0, self.status_counter, 0, 0, 0)
+        self._status.struct.pack_into(self.msg_status.data, 0, self.state, 0, self.status_counter, 0, 0)
+        sign(self.msg_status.data, self.status_key, self._status.frame_id)
         self.bus.send(self.msg_status)
 
     def counters(self) -> dict[str, Any]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from canbus import frames
-from canbus.auth import pack_run_control
+from canbus.auth import StatusGuard, pack_run_control
 from canbus.bus import open_bus
 from canbus.frames import NodeState, RunCommand
 
@@ -40,6 +40,8 @@ class Host:
     def __init__(self, interface: str, channel: str | None, run_key: str | None = None) -> None:
         self.bus = open_bus(interface, channel, can_filters=FILTERS)
         self.key = bytes.fromhex(run_key) if run_key else None  # signs every RunControl (canbus/auth.py)
+        # a heartbeat counts only with the run key's MAC and a fresh Counter (canbus/auth.py)
+        self.guards = {fid: StatusGuard(fid, run_key) for fid in STATUS_BY_ID}
         self.counter = 0
         self.sent: list[dict[str, Any]] = []  # RunControl frames sent: wall time, command, arg
         self.nodes = {role: Heartbeats() for role in STATUS_BY_ID.values()}
@@ -58,8 +60,8 @@ class Host:
         changes = []
         while (msg := self.bus.recv(0.0)) is not None:
             role = STATUS_BY_ID.get(msg.arbitration_id)
-            if role is None or msg.dlc < 3:
-                continue
+            if role is None or not self.guards[msg.arbitration_id].accept(msg.data, msg.dlc):
+                continue  # foreign: counted by its guard, never believed
             hb = self.nodes[role]
             state, counter = msg.data[0], msg.data[2]
             if hb._counter is not None and hb.state != NodeState.READY:  # ready beats count apart
@@ -79,7 +81,9 @@ class Host:
     def report(self) -> dict[str, Any]:
         return {
             "run_control_sent": self.sent,
-            "heartbeats": {r: {"frames": h.frames, "missed": h.missed, "last_state": h.state} for r, h in self.nodes.items()},
+            "heartbeats": {r: {"frames": h.frames, "missed": h.missed, "last_state": h.state,
+                               "rejected": self.guards[fid].rejected} for fid, r in STATUS_BY_ID.items()
+                           for h in (self.nodes[r],)},
         }
 
     def close(self) -> None:

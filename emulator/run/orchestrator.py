@@ -565,7 +565,9 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
                on_ready: Callable[[], None] | None = None) -> tuple[int, str]:  # fmt: skip
     """Start the run once the pair is ready (``on_ready`` is called just before), then watch it
     until the plant has finished: re-enable a tripped drive (``drive.host_reenable_ms``), name a
-    process that died."""
+    process that died. Past the start, what the host acts on is what it sees itself: its child
+    processes and the plant's telemetry ring (the tick count and the drive's state), never a
+    status frame, so a forged heartbeat cannot stop the run or make the host re-enable a drive."""
     failed = _await_ready(sc, procs, host, intr, viz_log)
     if failed is not None:
         return failed
@@ -583,10 +585,14 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
     last = 0
     reenable_ms = sc.drive.host_reenable_ms
     tripped_at: float | None = None
+    drive_col = shared.plant_ring.column_index("drive_state")
     while True:
-        host.poll()
+        host.poll()  # heartbeats: counted for the report, but what the host acts on it sees itself
         k = shared.plant_ring.count
-        plant_state = host.nodes["plant"].state
+        # the drive's state from the plant's own telemetry ring (shared memory, this host's child
+        # writes it), not from a status frame anyone on the bus could send
+        latest = shared.plant_ring.latest(drive_col)
+        plant_state = None if latest is None else int(latest)
         if reenable_ms is not None:  # the host's supervision of the drive (see DriveConfig)
             if plant_state in TRIPPED:
                 now = time.monotonic()
@@ -606,7 +612,7 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
             if rc_p not in (0, 130) and not intr.hit:
                 status, message = EXIT_FAILED, f"plant process died (status {rc_p}) at tick {k}"
             break
-        if plant_state == NodeState.STOPPED or k >= sc.n_ticks:  # its last tick recorded: its STOPPED heartbeat may be lost
+        if k >= sc.n_ticks:  # its last tick is in its ring (its STOPPED heartbeat may be lost, or forged)
             break
         if rc_c is not None and not ctrl_dead_reported and not intr.hit:
             ctrl_dead_reported = True

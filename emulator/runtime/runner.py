@@ -32,7 +32,7 @@ from typing import Any
 
 import can
 
-from canbus.auth import RunControlGuard
+from canbus.auth import RunControlGuard, StatusGuard, sign
 from canbus.bus import open_bus, refresh_peers
 from canbus.frames import RUN_CONTROL, NodeState, RunCommand
 from emulator.runtime.lifeline import STOP_SIGNALS
@@ -94,6 +94,8 @@ def run_node(spec: NodeSpec, build: Build) -> int:
     bus = open_bus(spec.interface, spec.channel)
     node = build(bus, ring=ring, trace=trace)
     node.run_control = RunControlGuard(spec.run_key)
+    node.status_key = bytes.fromhex(spec.run_key) if spec.run_key else None  # signs its own status frames
+    node.peer_status = StatusGuard(node.peer_status.frame_id, spec.run_key)  # checks its peer's
     if hasattr(node, "abort"):
         node.abort = signalled  # long waits inside the node (an injected stall) end on a stop signal
     scratch: Rehearsal | None = None
@@ -166,6 +168,8 @@ def await_start(node: Node, start: StartTime, trace: FrameLog | None) -> tuple[i
         if now >= next_beat:
             fields.update(State=NodeState.READY, Counter=beats & 0xFF)
             spec.struct.pack_into(beat.data, 0, *fields.values())
+            sign(beat.data, node.status_key, spec.frame_id)
+            node.status_counter = beats & 0xFF  # its running heartbeats go on from here: still fresh
             try:
                 bus.send(beat)
             except can.CanError:

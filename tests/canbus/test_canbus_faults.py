@@ -19,7 +19,7 @@ def _cmd(k: int) -> can.Message:
 
 
 def _status(k: int) -> can.Message:
-    data = PLANT_STATUS.struct.pack(2, 0, k & 0xFF, 0, 0, 0)
+    data = PLANT_STATUS.struct.pack(2, 0, k & 0xFF, 0, 0)
     return can.Message(timestamp=2.0, arbitration_id=PLANT_STATUS.frame_id, is_extended_id=False, data=data)
 
 
@@ -143,7 +143,7 @@ def test_validator_classes_on_a_known_sequence() -> None:
                    "counter_jump"]
     assert v.lost == 2 + 1
     # 8-bit Counter of a status frame wraps at 256
-    st = [v.classify(sid, PLANT_STATUS.struct.pack(2, 0, c, 0, 0, 0)) for c in (254, 255, 0, 2)]
+    st = [v.classify(sid, PLANT_STATUS.struct.pack(2, 0, c, 0, 0)) for c in (254, 255, 0, 2)]
     assert st == ["ok", "ok", "ok", "counter_jump"]
     assert v.classify(cid, _cc(6, 7)) == "wrong_dlc"
     assert v.classify(0x123, bytes(8)) == "unknown_id"

@@ -27,10 +27,8 @@ DOC_TABLE = {
     "CurrentCommand": (0x100, "<HiBB", ("Seq", "IqRef", "Flags", "SatCount"), "CONTROLLER", 1e-4),
     "SpeedFeedback": (0x110, "<HiH", ("Seq", "Speed", "Angle"), "PLANT", 1e-4),
     "CurrentFeedback": (0x120, "<HhhBB", ("Seq", "Id", "Iq", "DriveState", "DriveFlags"), "PLANT", 1e-4),
-    "PlantStatus": (0x701, "<BBBBHH", ("State", "Faults", "Counter", "Reserved", "SatCount", "MissCount"),
-                    "PLANT", 0.1),
-    "ControllerStatus": (0x702, "<BBBBHH", ("State", "Faults", "Counter", "Reserved", "SatCount",
-                                            "MissCount"), "CONTROLLER", 0.1),
+    "PlantStatus": (0x701, "<BBBBI", ("State", "Faults", "Counter", "MissCount", "Mac"), "PLANT", 0.1),
+    "ControllerStatus": (0x702, "<BBBBI", ("State", "Faults", "Counter", "MissCount", "Mac"), "CONTROLLER", 0.1),
 }
 
 

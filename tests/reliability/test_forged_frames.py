@@ -105,3 +105,86 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
     assert np.nanmedian(np.abs(w[driven] - w_ref[driven])) < 1.0  # w_ref: NaN where no sample was answered
     after = driven
     assert late[after].mean() < 0.2  # the controller kept answering the real samples
+
+
+def test_a_status_frame_is_believed_only_with_the_run_key_and_a_fresh_counter():
+    """canbus/auth.py against its own statement: BLAKE2s over the ID and the first four bytes,
+    computed here with hashlib directly."""
+    import hashlib
+
+    from canbus.auth import StatusGuard, new_run_key, sign
+
+    key_hex = new_run_key()
+    key = bytes.fromhex(key_hex)
+    fid = frames.PLANT_STATUS.frame_id
+
+    def status(state: int, counter: int) -> bytearray:
+        data = bytearray(8)
+        frames.PLANT_STATUS.struct.pack_into(data, 0, state, 0, counter, 0, 0)
+        sign(data, key, fid)
+        return data
+
+    d = status(NodeState.RUNNING, 7)
+    want = hashlib.blake2s(fid.to_bytes(2, "little") + bytes(d[:4]), key=key, digest_size=4).digest()
+    assert bytes(d[4:8]) == want
+    g = StatusGuard(fid, key_hex)
+    assert g.accept(d, 8)
+    assert not g.accept(d, 8)  # the same frame again: a replay
+    assert g.accept(status(NodeState.RUNNING, 8), 8)
+    forged = status(NodeState.STOPPED, 9)
+    forged[0] = NodeState.SAFE  # a changed byte: the MAC no longer matches
+    assert not g.accept(forged, 8)
+    other = StatusGuard(frames.CONTROLLER_STATUS.frame_id, key_hex)
+    assert not other.accept(status(NodeState.RUNNING, 10), 8)  # the plant's frame under the controller's ID
+    assert not g.accept(bytes(8), 8) and not g.accept(status(2, 11)[:4], 4)  # unsigned, short
+    assert g.rejected == 4 and other.rejected == 1
+    assert StatusGuard(fid).accept(bytes(8), 8)  # without a key (lockstep) every frame is taken
+
+
+def test_forged_status_frames_neither_stop_the_run_nor_are_believed(tmp_path):
+    """A PlantStatus that says stopped, one that says safe, and a ControllerStatus, sent by a
+    foreign process: the host ends the run at its last tick (it judges the plant from its
+    telemetry ring and process, not from the bus), sends no Enable for a trip that did not happen,
+    and the verdict names the frames it refused; the nodes refuse their peer's forged status."""
+    ch = channel()
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "1.5", "--viz", "off", "--channel", ch,
+                        "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
+    try:
+        run_dir = _wait_running(out_dir)
+        status_ids = (frames.PLANT_STATUS.frame_id, frames.CONTROLLER_STATUS.frame_id)
+        only = [{"can_id": fid, "can_mask": 0x7FF, "extended": False} for fid in status_ids]
+        with can.Bus(interface="unixcan", channel=ch, can_filters=only) as spy:
+            time.sleep(0.2)
+            forged = [
+                can.Message(arbitration_id=frames.PLANT_STATUS.frame_id, is_extended_id=False,
+                            data=frames.PLANT_STATUS.struct.pack(NodeState.STOPPED, 0, 200, 0, 0)),
+                can.Message(arbitration_id=frames.PLANT_STATUS.frame_id, is_extended_id=False,
+                            data=frames.PLANT_STATUS.struct.pack(NodeState.SAFE, 0, 201, 0, 0)),
+                can.Message(arbitration_id=frames.CONTROLLER_STATUS.frame_id, is_extended_id=False,
+                            data=frames.CONTROLLER_STATUS.struct.pack(NodeState.RUNNING, 0, 202, 0, 0xDEADBEEF)),
+            ]  # fmt: skip
+            for m in forged:
+                for _ in range(40):  # a receiver's full queue drops a copy: send it again
+                    dropped = spy.tx_dropped
+                    spy.send(m)
+                    if spy.tx_dropped == dropped:
+                        break
+                    time.sleep(0.005)
+    except BaseException:
+        p.kill()  # no run left behind by a failed test
+        raise
+    _out, err = p.communicate(timeout=120)
+    assert p.returncode == 1, err  # foreign frames are a fault beyond the threshold
+    timing = json.loads((run_dir / "timing.json").read_text())
+    assert timing["ticks"] == 15000  # the forged "stopped" did not end the run
+    faults = json.loads((run_dir / "faults.json").read_text())
+    beats = faults["host"]["heartbeats"]
+    assert beats["plant"]["rejected"] >= 2 and beats["controller"]["rejected"] >= 1, beats
+    assert faults["controller"]["rx_status_rejected"] >= 2  # the plant's forged status, refused
+    assert faults["plant"]["rx_status_rejected"] >= 1  # the controller's, refused
+    sent = [c["command"] for c in faults["host"]["run_control_sent"]]
+    state = pq.read_table(run_dir / "signals.parquet", columns=["drive_state"]).to_pydict()["drive_state"]
+    if all(s != NodeState.SAFE and s != NodeState.FAULT for s in state):
+        assert "enable" not in sent, sent  # no trip happened, so the forged "safe" made no Enable
+    verdict = faults["status"]
+    assert any("foreign frames seen by the host" in r for r in verdict["failing"]), verdict

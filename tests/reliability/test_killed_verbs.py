@@ -122,3 +122,90 @@ def test_an_interrupt_while_the_command_line_loads_is_one_line(tmp_path, sig, af
     assert "Traceback" not in err, err
     assert p.returncode == 130, (p.returncode, err)
     assert [ln for ln in err.strip().splitlines() if ln.startswith("pmsm-hil:")] == ["pmsm-hil: interrupted"], err
+
+
+def _knob_values() -> dict[str, str | None]:
+    from emulator.runtime.knobs import KNOBS
+
+    out = {}
+    for k in KNOBS:
+        try:
+            out[k.name] = k.path.read_text().strip()
+        except OSError:
+            out[k.name] = None
+    return out
+
+
+def _state_records() -> list[str]:
+    from emulator.runtime.isolation import STATE_DIR
+
+    try:
+        return sorted(p.name for p in STATE_DIR.iterdir())
+    except OSError:
+        return []
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory) -> Path:
+    """A 2 s real-time run to replay (a replay of it takes seconds)."""
+    from tests.pair.test_pair import channel
+
+    out = tmp_path_factory.mktemp("replay") / "runs"
+    r = subprocess.run([sys.executable, "-m", "emulator.cli", "run", "paper_dist", "--duration", "2", "--viz", "off",
+                        "--interface", "unixcan", "--channel", channel(), "--out", str(out), "--quiet",
+                        "--fail-on-faults", "never"], cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    (run_dir,) = out.iterdir()
+    return run_dir
+
+
+def _walk_argv(verb: str, tmp_path: Path, recorded: Path | None) -> list[str]:
+    from tests.pair.test_pair import channel
+
+    if verb == "sweep":
+        return ["sweep", "paper_nodist", "--vary", "motor.J=1e-4:3e-4:8", "--controllers", "all", "--workers", "2",
+                "--duration", "0.1", "--out", str(tmp_path / "out"), "--quiet"]  # fmt: skip
+    if verb == "timing":
+        return ["timing", "--seconds", "20", "--interface", "unixcan", "--channel", channel(),
+                "--out", str(tmp_path / "out"), "--quiet"]  # fmt: skip
+    return ["replay", str(recorded)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL])
+@pytest.mark.parametrize("verb", ["sweep", "timing", "replay"])
+def test_every_verb_killed_while_it_works_leaves_nothing_behind(tmp_path, verb, sig, request):
+    """Killed a second into its work: no process of it, no shared memory, no CPU it claimed, and
+    (after SIGKILL, once ``pmsm-hil doctor`` ran) the kernel knobs and CPU isolation as before."""
+    from emulator.runtime.cpu_claim import claim_cpus, release_cpus
+
+    recorded = request.getfixturevalue("recorded_run") if verb == "replay" else None
+    knobs_before, records_before = _knob_values(), _state_records()
+    p = subprocess.Popen([sys.executable, "-m", "emulator.cli", *_walk_argv(verb, tmp_path, recorded)], cwd=REPO,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    seen: set[int] = set()
+    end = time.monotonic() + (2.5 if verb != "sweep" else 60)
+    while time.monotonic() < end and p.poll() is None:
+        seen |= _descendants(p.pid)
+        if verb == "sweep" and len(seen) >= 3:  # the workers are up
+            time.sleep(1.0)
+            break
+        time.sleep(0.05)
+    seen |= _descendants(p.pid)
+    assert p.poll() is None, f"{verb} ended before it could be killed: {p.communicate()}"
+    os.kill(p.pid, sig)
+    _out, err = p.communicate(timeout=120)
+    deadline = time.monotonic() + 10
+    while _alive(seen) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(seen), f"left behind: {_alive(seen)}"
+    if sig == signal.SIGKILL:
+        assert p.returncode == -signal.SIGKILL
+        subprocess.run([sys.executable, "-m", "emulator.cli", "doctor"], cwd=REPO, capture_output=True, timeout=120)
+    else:
+        assert p.returncode == 130, err
+        assert "Traceback" not in err, err
+        assert [ln for ln in err.strip().splitlines() if ln.startswith("pmsm-hil:")][-1:] == ["pmsm-hil: interrupted"], err
+    assert not [s for s in Path("/dev/shm").iterdir() if s.name.startswith(f"pmsmhil-{p.pid}-")]
+    assert _knob_values() == knobs_before
+    assert _state_records() == records_before
+    release_cpus(claim_cpus(sorted(os.sched_getaffinity(0))))  # every CPU free again
