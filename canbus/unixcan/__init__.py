@@ -18,7 +18,12 @@ copy) and by name in :attr:`UnixCanBus.tx_errors`, like frames lost on a real bu
 discovered by rescanning the folder at most every ``rescan_interval`` s (50 ms) while sending — a
 cheap ``stat`` of the folder, a listing only when it changed — at once after a send error, and at
 once when a newcomer's one-off hello datagram is received; sockets left by dead processes
-(``ECONNREFUSED`` on connect) are unlinked.
+(``ECONNREFUSED`` on connect) are unlinked. A peer that receives the hello answers with a welcome
+once it has added the newcomer, and the newcomer's constructor returns when every peer has
+answered or, at the latest, one rescan interval after its bind (by then a peer that never reads
+rescans at its next send): as on SocketCAN, a bus receives every frame sent after its
+constructor returns, so python-can's own tools (``python -m can.logger -i unixcan -c CHANNEL``)
+can join a running pair. Frames that arrive with the welcomes are kept for ``recv``.
 
 Received messages carry ``timestamp = time.time()`` taken at reception (as socketcan's kernel
 timestamps are wall-clock) and ``timestamp_monotonic = time.monotonic()`` (same instant, for the

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import errno
 import itertools
@@ -123,12 +124,37 @@ class UnixCanBus(BusABC):
         self.hellos = 0  #: announcements of newcomers received (each triggers a rescan)
         self.last_rx_monotonic: float | None = None
 
+        self.welcomes = 0  #: peers that answered this node's hello
+        self._early: collections.deque[Message] = collections.deque()  # frames that came with the welcomes
+
         self._table = PeerTable(self.folder, self.path, float(rescan_interval))
         self._table.rescan(force=True)
+        hello = wire.HELLO + os.path.basename(self.path).encode()
         for peer, _ in self._table.targets:  # announce ourselves: existing nodes rescan at once
-            with contextlib.suppress(OSError):
-                peer.send(wire.HELLO)
+            with contextlib.suppress(OSError):  # a full queue (a peer not receiving): it rescans at its next send
+                peer.send(hello)
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
+        self._await_welcomes(len(self._table.targets), time.monotonic() + float(rescan_interval))
+
+    def _await_welcomes(self, expected: int, deadline: float) -> None:
+        """Return once every announced peer has answered, or at ``deadline``: a peer that is not
+        receiving rescans at its next send once ``rescan_interval`` has passed, and the deadline is
+        that long after this node's bind. Either way, a frame any peer sends after the constructor
+        returns reaches this node, as on SocketCAN. Frames that arrive meanwhile are kept for recv."""
+        sock = self._sock
+        while self.welcomes < expected:
+            left = deadline - time.monotonic()
+            if left <= 0.0 or not self._wait(left):
+                return
+            try:
+                frame = sock.recv(wire.RX_SIZE, _DONTWAIT)
+            except BlockingIOError:
+                continue
+            except OSError:
+                return
+            msg = self._take(frame)
+            if msg is not None:
+                self._early.append(msg)
 
     def _bind(self, rcvbuf: int | None, can_filters: Any) -> socket.socket:
         """This node's socket in the channel folder (its filters published first)."""
@@ -252,6 +278,8 @@ class UnixCanBus(BusABC):
                     return None
 
     def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
+        if self._early:
+            return self._early.popleft(), False
         if timeout == 0.0 and not self._poll0.poll(0):
             return None, False
         # The receiving socket is blocking (sends go through the per-peer sockets): timeout None
@@ -276,22 +304,36 @@ class UnixCanBus(BusABC):
                 if self._is_shutdown:
                     return None, False
                 raise can.CanOperationError(f"unixcan: receive failed: {exc.strerror}", exc.errno) from exc
-            t_wall = time.time()
-            t_mono = time.monotonic()
-            msg = wire.decode(frame, self.channel, self.fd, t_wall, t_mono)
-            if not isinstance(msg, str):
-                self.rx_frames += 1
-                self.last_rx_monotonic = t_mono
+            msg = self._take(frame)
+            if msg is not None:
                 return msg, False
-            if msg == "hello":
-                self.hellos += 1
-                self._table.rescan(force=True)
-            elif msg == "bad":
-                self.rx_bad += 1
-            elif msg == "fd_ignored":
-                self.rx_fd_ignored += 1
             if self._is_shutdown:
                 return None, False
+
+    def _take(self, frame: bytes) -> Message | None:
+        """One received datagram: its message, or None after handling what is not a frame (a
+        newcomer's hello is answered with a welcome once it is added)."""
+        t_mono = time.monotonic()
+        msg = wire.decode(frame, self.channel, self.fd, time.time(), t_mono)
+        if not isinstance(msg, str):
+            self.rx_frames += 1
+            self.last_rx_monotonic = t_mono
+            return msg
+        if msg == "hello":
+            self.hellos += 1
+            self._table.rescan(force=True)
+            name = frame[len(wire.HELLO) :].decode(errors="replace")
+            peer = self._table.socket_of(str(self.folder / name)) if name else None
+            if peer is not None:
+                with contextlib.suppress(OSError):
+                    peer.send(wire.WELCOME)
+        elif msg == "welcome":
+            self.welcomes += 1
+        elif msg == "bad":
+            self.rx_bad += 1
+        elif msg == "fd_ignored":
+            self.rx_fd_ignored += 1
+        return None
 
     # ------------------------------------------------------------------ misc
     def fileno(self) -> int:

@@ -152,6 +152,10 @@ class PeerTable:
                     self._accept[path] = _read_acceptance(path)
             self._install(peers)
 
+    def socket_of(self, path: str) -> socket.socket | None:
+        """The connected socket to the peer bound at ``path`` (None: not known)."""
+        return self._peers.get(path)
+
     def drop(self, sock: socket.socket) -> str | None:
         """Forget a peer whose socket failed; returns its path."""
         with self._lock:

@@ -3,8 +3,8 @@
 Each frame datagram is exactly SocketCAN's ``struct can_frame`` (16 bytes, ``<IB3x8s``: ``can_id``
 with ``CAN_EFF_FLAG``/``CAN_RTR_FLAG``/``CAN_ERR_FLAG`` as Linux sets them, ``len``, padding,
 data) or, on an FD bus, ``struct canfd_frame`` (72 bytes, ``<IBB2x64s``). Two more datagrams,
-whose sizes keep them apart from frames: a newcomer's hello (its peers rescan at once) and the
-wake-up a shutting-down node sends itself.
+whose sizes keep them apart from frames: a newcomer's hello with its socket's name (its peers rescan
+at once and answer with a welcome) and the wake-up a shutting-down node sends itself.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ FLAGS_MASK = CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG | 0x1FFFF800  # anything
 OWN_OFFSET = 6
 OWN_MARK = 0x01
 
-HELLO = b"\x00unixcan-hello\x00"  # a new node to the nodes it found: add me now
+HELLO = b"\x00unixcan-hello\x00"  # a new node to the nodes it found: add me now (its socket's name follows)
+WELCOME = b"\x00unixcan-welcome\x00"  # the answer: you are added, my frames reach you from now on
 WAKE = b"\x00unixcan-wake\x00"  # shutdown() to its own socket: wake a thread blocked in recv()
 
 _unpack_cc = CAN_FRAME.unpack
@@ -79,7 +80,7 @@ def encode(msg: Message, fd: bool) -> bytes:
 
 def decode(frame: bytes, channel: str, fd: bool, t_wall: float, t_mono: float) -> UnixCanMessage | str:
     """The message of one frame datagram, or why it is none: "bad" (wrong size or impossible length
-    field), "fd_ignored" (an FD frame on a classical node), "hello" or "wake"."""
+    field), "fd_ignored" (an FD frame on a classical node), "hello", "welcome" or "wake"."""
     size = len(frame)
     if size == CAN_MTU:
         can_id, length, payload = _unpack_cc(frame)
@@ -95,7 +96,9 @@ def decode(frame: bytes, channel: str, fd: bool, t_wall: float, t_mono: float) -
             return "bad"
         is_fd = True
     else:
-        return "hello" if frame == HELLO else "wake" if frame == WAKE else "bad"
+        if frame.startswith(HELLO):
+            return "hello"
+        return "welcome" if frame == WELCOME else "wake" if frame == WAKE else "bad"
     # Build the Message without its __init__ (~0.8 µs saved per frame); every slot of
     # can.Message is set as Message(..., check=False) would set it.
     msg = _new_message(UnixCanMessage)

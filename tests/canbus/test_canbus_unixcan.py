@@ -263,3 +263,77 @@ def test_a_filtered_node_is_never_sent_what_it_would_drop(channel: str) -> None:
         tx.send(can.Message(arbitration_id=0x110, is_extended_id=False, data=b"now"))
         assert bytes(host.recv(1.0).data) == b"now"
     assert not list(channel_folder(channel).glob("*.filters"))  # withdrawn at shutdown
+
+
+def test_a_bus_receives_what_is_sent_as_soon_as_its_constructor_returns(channel: str) -> None:
+    """As on SocketCAN: a frame sent after another bus's constructor returned reaches it, whether
+    the sender is receiving (it answers the hello with a welcome) or never reads (the constructor
+    then waits out the sender's rescan interval). Thirty newcomers, one after another, also
+    overflow a passive sender's datagram queue with hellos (net.unix.max_dgram_qlen is 10)."""
+    with UnixCanBus(channel) as passive:
+        for i in range(30):
+            with UnixCanBus(channel) as rx:
+                passive.send(can.Message(arbitration_id=0x120, is_extended_id=False, data=bytes([i]) * 8))
+                msg = rx.recv(0.5)
+                assert msg is not None and msg.data[0] == i, f"newcomer {i} missed the frame"
+    with UnixCanBus(channel) as active:
+        stop = threading.Event()
+        seen: list[can.Message] = []
+
+        def receive() -> None:
+            while not stop.is_set():
+                m = active.recv(0.001)
+                if m is not None:
+                    seen.append(m)
+
+        t = threading.Thread(target=receive, daemon=True)
+        t.start()
+        try:
+            t0 = time.monotonic()
+            with UnixCanBus(channel) as rx:
+                took = time.monotonic() - t0
+                assert rx.welcomes == 1  # the receiving peer answered; no need to wait out its rescan
+                active.send(can.Message(arbitration_id=0x121, is_extended_id=False, data=b"now"))
+                assert (m := rx.recv(0.5)) is not None and m.data == b"now"
+            assert took < 5.0  # loose: a welcome, not a timeout, ended the wait
+        finally:
+            stop.set()
+            t.join(5)
+
+
+def test_python_can_logger_records_a_channel_it_joins_while_traffic_flows(channel: str, tmp_path) -> None:
+    """python-can's own logger (``python -m can.logger``) attached to a channel that is busy: it
+    records the frames sent after it joined, read back with python-can's ASC reader."""
+    import signal
+    import subprocess
+    import sys
+
+    log = tmp_path / "joined.asc"
+    with UnixCanBus(channel) as sender:
+        stop = threading.Event()
+
+        def send() -> None:
+            k = 0
+            while not stop.is_set():
+                sender.send(can.Message(arbitration_id=0x110, is_extended_id=False, data=k.to_bytes(8, "little")))
+                k += 1
+                while sender.recv(0.0) is not None:
+                    pass
+                time.sleep(0.001)
+
+        t = threading.Thread(target=send, daemon=True)
+        t.start()
+        try:
+            time.sleep(0.3)  # traffic flows before the logger joins
+            p = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "unixcan", "-c", channel, "-f", str(log)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+            time.sleep(3.0)
+            p.send_signal(signal.SIGINT)
+            _out, err = p.communicate(timeout=30)
+        finally:
+            stop.set()
+            t.join(5)
+    frames = [m for m in can.ASCReader(str(log)) if m.arbitration_id == 0x110]
+    assert len(frames) > 100, err  # ~1 kHz for the seconds it listened
+    ks = [int.from_bytes(m.data, "little") for m in frames]
+    assert ks == sorted(ks)  # in order
