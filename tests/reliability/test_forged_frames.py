@@ -149,7 +149,7 @@ def test_forged_status_frames_neither_stop_the_run_nor_are_believed(tmp_path):
     telemetry ring and process, not from the bus), sends no Enable for a trip that did not happen,
     and the verdict names the frames it refused; the nodes refuse their peer's forged status."""
     ch = channel()
-    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "1.5", "--viz", "off", "--channel", ch,
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "4.0", "--viz", "off", "--channel", ch,
                         "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
     try:
         run_dir = _wait_running(out_dir)
@@ -165,6 +165,8 @@ def test_forged_status_frames_neither_stop_the_run_nor_are_believed(tmp_path):
                 can.Message(arbitration_id=frames.CONTROLLER_STATUS.frame_id, is_extended_id=False,
                             data=frames.CONTROLLER_STATUS.struct.pack(NodeState.RUNNING, 0, 202, 0, 0xDEADBEEF)),
             ]  # fmt: skip
+            while spy.recv(0.0) is not None:  # the heartbeats queued so far
+                pass
             for m in forged:
                 for _ in range(40):  # a receiver's full queue drops a copy: send it again
                     dropped = spy.tx_dropped
@@ -172,13 +174,18 @@ def test_forged_status_frames_neither_stop_the_run_nor_are_believed(tmp_path):
                     if spy.tx_dropped == dropped:
                         break
                     time.sleep(0.005)
+            # the run was still on after them (a heartbeat came): a starved test process may send late
+            end = time.monotonic() + 1.0
+            while (beat := spy.recv(0.1)) is None and time.monotonic() < end:
+                pass
+            assert beat is not None, "the run ended before the forged frames were sent"
     except BaseException:
         p.kill()  # no run left behind by a failed test
         raise
     _out, err = p.communicate(timeout=120)
     assert p.returncode == 1, err  # foreign frames are a fault beyond the threshold
     timing = json.loads((run_dir / "timing.json").read_text())
-    assert timing["ticks"] == 15000  # the forged "stopped" did not end the run
+    assert timing["ticks"] == 40000  # the forged "stopped" did not end the run
     faults = json.loads((run_dir / "faults.json").read_text())
     beats = faults["host"]["heartbeats"]
     assert beats["plant"]["rejected"] >= 2 and beats["controller"]["rejected"] >= 1, beats
@@ -190,3 +197,50 @@ def test_forged_status_frames_neither_stop_the_run_nor_are_believed(tmp_path):
         assert "enable" not in sent, sent  # no trip happened, so the forged "safe" made no Enable
     verdict = faults["status"]
     assert any("foreign frames seen by the host" in r for r in verdict["failing"]), verdict
+
+
+def test_a_flood_of_random_frames_neither_stops_nor_steers_the_run(tmp_path):
+    """1.5 s of random frames on a run's channel from a foreign process — the run's own IDs among
+    others, random lengths and bytes, as fast as the test process gets the CPU beside the pair (a
+few hundred to thousands a second): the run completes every tick, the
+    verdict names the foreign frames, and the speed stays on its reference while the drive runs."""
+    ch = channel()
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3.0", "--viz", "off", "--channel", ch,
+                        "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
+    try:
+        run_dir = _wait_running(out_dir)
+        rng = np.random.default_rng(7)
+        ids = [f.frame_id for f in frames.FRAMES.values()] + [0x001, 0x123, 0x700, 0x7FF]
+        sent = 0
+        # the spy listens to nothing (a filter no frame matches): it only sends
+        with can.Bus(interface="unixcan", channel=ch, can_filters=[{"can_id": 0x7FF, "can_mask": 0x7FF,
+                                                                     "extended": True}]) as spy:  # fmt: skip
+            time.sleep(0.3)
+            end = time.monotonic() + 1.5
+            while time.monotonic() < end:
+                n = int(rng.integers(0, 9))
+                spy.send(can.Message(arbitration_id=int(rng.choice(ids)), is_extended_id=False,
+                                     data=bytes(rng.integers(0, 256, n, dtype=np.uint8))))  # fmt: skip
+                sent += 1
+                if sent % 20 == 0:
+                    time.sleep(0.001)
+    except BaseException:
+        p.kill()
+        raise
+    _out, err = p.communicate(timeout=120)
+    assert p.returncode in (0, 1), err
+    assert sent >= 100  # as many as this process got sent beside two SCHED_FIFO nodes
+    assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 30000  # every tick ran
+    faults = json.loads((run_dir / "faults.json").read_text())
+    verdict = faults["status"]
+    assert verdict["status"] == "completed-with-faults"
+    assert any("frames rejected (foreign" in r or "foreign frames seen by the host" in r for r in verdict["failing"]), verdict
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "w", "w_ref", "drive_state"]).to_pydict()
+    t, w, w_ref, state = (np.asarray(sig[c], dtype=float) for c in ("t", "w", "w_ref", "drive_state"))
+    # judged where the drive has run for 20 ms on end: a loaded machine trips the watchdog now and
+    # then, and the motor catches up with its reference after each re-enable
+    running = (state == NodeState.RUNNING).astype(float)
+    settled = np.convolve(running, np.ones(200))[: len(running)] >= 200
+    driven = (t > 0.3) & settled
+    assert driven.sum() >= 1000, f"the drive ran settled only {driven.sum()} ticks after 0.3 s"
+    assert np.nanmedian(np.abs(w[driven] - w_ref[driven])) < 1.0
