@@ -17,6 +17,27 @@ from canbus.frames import NodeState
 from tests.pair.test_pair import _start, _wait_running, channel
 
 
+def assert_only_the_plants_samples_were_used(run_dir) -> int:
+    """Every sample the controller answered was computed from what the plant published for it:
+    the speed it used for sample k is the plant's SpeedFeedback of tick k, and the current it
+    used is the plant's CurrentFeedback of the tick it names (Iq counts << 5 in the firmware's
+    Q16). A forged frame the controller took would break the equality at that sample, however
+    noisy the machine (a loaded one trips the watchdog, and its motor leaves the reference under
+    the load with its gates off; a steered one was steered by data). Returns the samples checked."""
+    import math
+
+    cols = ["speed_raw", "w_raw", "iq_raw", "iq_raw_used", "iq_seq_used"]
+    sig = pq.read_table(run_dir / "signals.parquet", columns=cols).to_pydict()
+    speed_raw, w_raw, iq_raw, iq_used, iq_seq = (np.asarray(sig[c], dtype=float) for c in cols)
+    answered = ~np.isnan(w_raw)
+    assert np.array_equal(w_raw[answered], speed_raw[answered]), "a sample used a speed the plant never sent"
+    has_iq = answered & ~np.isnan(iq_seq)
+    iq_scale = frames.DATABASE.get_message_by_name("CurrentFeedback").get_signal_by_name("Iq").scale  # A per count
+    shift = round(math.log2(iq_scale * (1 << 16)))  # counts → the firmware's Q16 A (the DBC, read by cantools)
+    assert np.array_equal(iq_used[has_iq], iq_raw[iq_seq[has_iq].astype(int)] * (1 << shift)), (
+        "a sample used a current the plant never sent")
+    return int(answered.sum())
+
 def test_a_sequence_window_rejects_jumps_and_follows_a_confirmed_stream():
     w = SequenceWindow(window=64, confirm=3)
     assert [w.accept(s) for s in (10, 11, 13)] == [10, 11, 13]  # gaps within the window: skipped periods
@@ -94,16 +115,12 @@ def test_forged_feedback_frames_do_not_steer_the_motor(tmp_path):
     checks = faults["controller"]["sequence_checks"]
     assert checks["SpeedFeedback"]["out_of_window"] >= 1
     assert checks["CurrentFeedback"]["out_of_window"] >= 1
-    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "w", "w_ref", "late", "drive_state"]).to_pydict()
-    t, w, w_ref, late, state = (np.asarray(sig[c], dtype=float) for c in ("t", "w", "w_ref", "late", "drive_state"))
-    # judged while the drive runs: on a loaded machine a preemption can trip the drive's watchdog
-    # (safe, then gates off for good), forged frames or not, and a motor without torque leaves its
-    # reference under the load; a steered run leaves it while the drive runs (it ran to -247 rad/s)
-    driven = (t > 0.3) & (state == NodeState.RUNNING)
-    assert driven.sum() >= 1000, f"the drive ran only {driven.sum()} ticks after 0.3 s: {faults['plant'].get('events')}"
-    # the median: a return from safe takes a millisecond or two to catch up
-    assert np.nanmedian(np.abs(w[driven] - w_ref[driven])) < 1.0  # w_ref: NaN where no sample was answered
-    after = driven
+    # the speed stays on its reference because the law only ever saw the plant's own samples (a
+    # steered run ran to -247 rad/s); checked per sample, so a loaded machine cannot fake or hide it
+    assert assert_only_the_plants_samples_were_used(run_dir) > 1000
+    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "late"]).to_pydict()
+    t, late = (np.asarray(sig[c], dtype=float) for c in ("t", "late"))
+    after = t > 0.3
     # the controller kept answering the real samples: blinded by an adopted forged sequence it would
     # answer none (every tick late); a noisy machine makes a share late, forged frames or not
     assert late[after].mean() < 0.9
@@ -203,7 +220,7 @@ def test_a_flood_of_random_frames_neither_stops_nor_steers_the_run(tmp_path):
     """1.5 s of random frames on a run's channel from a foreign process — the run's own IDs among
     others, random lengths and bytes, as fast as the test process gets the CPU beside the pair (a
 few hundred to thousands a second): the run completes every tick, the
-    verdict names the foreign frames, and the speed stays on its reference while the drive runs."""
+    verdict names the foreign frames, and the law used only the plant's own samples."""
     ch = channel()
     p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3.0", "--viz", "off", "--channel", ch,
                         "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
@@ -235,12 +252,4 @@ few hundred to thousands a second): the run completes every tick, the
     verdict = faults["status"]
     assert verdict["status"] == "completed-with-faults"
     assert any("frames rejected (foreign" in r or "foreign frames seen by the host" in r for r in verdict["failing"]), verdict
-    sig = pq.read_table(run_dir / "signals.parquet", columns=["t", "w", "w_ref", "drive_state"]).to_pydict()
-    t, w, w_ref, state = (np.asarray(sig[c], dtype=float) for c in ("t", "w", "w_ref", "drive_state"))
-    # judged where the drive has run for 20 ms on end: a loaded machine trips the watchdog now and
-    # then, and the motor catches up with its reference after each re-enable
-    running = (state == NodeState.RUNNING).astype(float)
-    settled = np.convolve(running, np.ones(200))[: len(running)] >= 200
-    driven = (t > 0.3) & settled
-    assert driven.sum() >= 1000, f"the drive ran settled only {driven.sum()} ticks after 0.3 s"
-    assert np.nanmedian(np.abs(w[driven] - w_ref[driven])) < 1.0
+    assert assert_only_the_plants_samples_were_used(run_dir) > 1000  # no random frame reached the law
