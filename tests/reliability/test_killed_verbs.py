@@ -46,6 +46,18 @@ def _alive(pids: set[int]) -> set[int]:
     return alive
 
 
+def _kill_and_reap(p: subprocess.Popen, sig: int, seen: set[int], timeout: float) -> str:
+    """Send ``sig`` to the verb, wait ``timeout`` s for it, and assert that none of the processes seen below it
+    outlives it by more than 10 s; returns its stderr."""
+    os.kill(p.pid, sig)
+    _out, err = p.communicate(timeout=timeout)
+    deadline = time.monotonic() + 10
+    while _alive(seen) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(seen), f"left behind: {_alive(seen)}"
+    return err
+
+
 VERBS = {
     "bench": ["bench", "--quick", "--workers", "2"],
     "tune": ["tune", "conventional", "--trials", "40", "--workers", "2", "--duration", "0.05"],
@@ -75,12 +87,7 @@ def test_a_killed_study_verb_leaves_no_process_and_says_so(tmp_path, verb, sig, 
             break
         time.sleep(0.02)
     assert p.poll() is None and len(seen) >= want, f"the workers never started: {seen}"
-    os.kill(p.pid, sig)
-    _out, err = p.communicate(timeout=60)
-    deadline = time.monotonic() + 10
-    while _alive(seen) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(seen), f"left behind: {_alive(seen)}"
+    err = _kill_and_reap(p, sig, seen, timeout=60)
     if sig == signal.SIGKILL:
         assert p.returncode == -signal.SIGKILL
         return
@@ -192,12 +199,7 @@ def test_every_verb_killed_while_it_works_leaves_nothing_behind(tmp_path, verb, 
         time.sleep(0.05)
     seen |= _descendants(p.pid)
     assert p.poll() is None, f"{verb} ended before it could be killed: {p.communicate()}"
-    os.kill(p.pid, sig)
-    _out, err = p.communicate(timeout=120)
-    deadline = time.monotonic() + 10
-    while _alive(seen) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(seen), f"left behind: {_alive(seen)}"
+    err = _kill_and_reap(p, sig, seen, timeout=120)
     if sig == signal.SIGKILL:
         assert p.returncode == -signal.SIGKILL
         subprocess.run([sys.executable, "-m", "emulator.cli", "doctor"], cwd=REPO, capture_output=True, timeout=120)
