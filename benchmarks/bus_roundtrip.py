@@ -64,7 +64,7 @@ def pong_main(interface: str, channel: str, cpu: int) -> int:
             if msg.arbitration_id != PING:
                 continue
             seq = unpack(msg.data)[0]
-            bus.send(can.Message(arbitration_id=PONG, is_extended_id=False, data=pack(seq, 0, 0, 0)))
+            bus.send(can.Message(arbitration_id=PONG, is_extended_id=False, data=pack(seq, 0, 0, 0, 0)))  # Seq; IqRef and Mac 0
     finally:
         bus.shutdown()
     return 0

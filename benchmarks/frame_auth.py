@@ -8,10 +8,13 @@ Cases, each the median over ``--repeats`` timings of ``--n`` calls, in ns per fr
 - ``accept``: the receiver's check of a valid frame (MAC and counter);
 - ``accept forged``: the check of a frame whose MAC is wrong (what a flood costs a node);
 - ``send``: one python-can ``send`` of that frame on a unixcan channel with one listener, the
-  frame's own floor.
+  frame's own floor;
+- the same for CurrentCommand: ``command pack`` (no key), ``command pack + sign`` (BLAKE2s, 3-byte
+  digest, over ID, tick index and IqRef), ``command accept`` and ``command accept forged``.
 
-The status frames are 10 per second per node (RunControl a handful per run), so the figure that
-matters beside the 100 µs tick is the share of a second: ``pack + sign`` × 20 frames.
+The status frames are 10 per second per node (RunControl a handful per run): their share of a
+second is ``pack + sign`` × 20 frames. A command goes out every 100 µs tick: the controller signs
+it and the plant checks it inside their ticks, so its MAC is a share of each tick's budget.
 
     .venv/bin/python benchmarks/frame_auth.py [--n 20000] [--repeats 7]
 """
@@ -26,7 +29,7 @@ import uuid
 import can
 
 from canbus import frames
-from canbus.auth import StatusGuard, new_run_key, sign
+from canbus.auth import CommandGuard, StatusGuard, new_run_key, pack_command, sign
 
 
 def _median_ns(fn, n: int, repeats: int) -> float:
@@ -76,6 +79,30 @@ def main() -> None:
         for _ in range(n):
             g.accept(forged, 8)
 
+    def command_pack(n: int) -> None:
+        for i in range(n):
+            pack_command(data, None, i, i & 0x7FFFFF)
+
+    def command_pack_sign(n: int) -> None:
+        for i in range(n):
+            pack_command(data, key, i, i & 0x7FFFFF)
+
+    commands = []
+    for i in range(256):
+        d = bytearray(8)
+        pack_command(d, key, i, -i * 1000)
+        commands.append(bytes(d))
+
+    def command_accept(n: int) -> None:
+        g = CommandGuard(key_hex)
+        for i in range(n):
+            g.accept(commands[i & 0xFF], i & 0xFF)
+
+    def command_accept_forged(n: int) -> None:
+        g = CommandGuard(key_hex)
+        for i in range(n):
+            g.accept(forged, i)
+
     ch = f"auth-bench-{uuid.uuid4().hex[:8]}"
     with can.Bus(interface="unixcan", channel=ch) as tx, can.Bus(interface="unixcan", channel=ch) as rx:
         msg = can.Message(arbitration_id=fid, is_extended_id=False, data=signed[0])
@@ -88,7 +115,9 @@ def main() -> None:
                         pass
 
         rows = [("pack", pack), ("pack + sign", pack_sign), ("accept", accept), ("accept forged", accept_forged),
-                ("send (unixcan, one listener)", send)]  # fmt: skip
+                ("send (unixcan, one listener)", send), ("command pack", command_pack),
+                ("command pack + sign", command_pack_sign), ("command accept", command_accept),
+                ("command accept forged", command_accept_forged)]  # fmt: skip
         res = {name: _median_ns(fn, args.n, args.repeats) for name, fn in rows}
     print(f"{'case':32s} {'ns/frame':>10s}")
     for name, ns in res.items():
@@ -97,6 +126,9 @@ def main() -> None:
     print(f"\nthe MAC: {mac_ns:.0f} ns per signed frame, {res['accept']:.0f} ns per check; "
           f"{100 * mac_ns / res['send (unixcan, one listener)']:.0f} % of a send; at 20 status frames a second "
           f"{20 * (mac_ns + res['accept']) / 1e3:.1f} µs per second of run ({20 * (mac_ns + res['accept']) / 1e7:.5f} % of a CPU)")  # fmt: skip
+    cmd_ns = res["command pack + sign"] - res["command pack"]
+    print(f"a command's MAC: {cmd_ns:.0f} ns to sign (the controller), {res['command accept']:.0f} ns to check (the plant); "
+          f"{cmd_ns / 1e3:.1f} and {res['command accept'] / 1e3:.1f} % of a 100 µs tick")  # fmt: skip
 
 
 if __name__ == "__main__":

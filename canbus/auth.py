@@ -12,9 +12,21 @@ frame ID (mod 256, by less than half the range), so a recorded frame replayed la
 frame replayed under the other node's ID, is refused too. Without a key (lockstep, tools, tests
 that play the host) every frame is accepted and the Mac is 0.
 
-Cost: one keyed BLAKE2s of 6 bytes, ~2.2 µs to sign and ~2.5 µs to check in CPython on the
-project's 2-core VM (benchmarks/frame_auth.py, docs/performance.md), at most 20 frames a second per node; the 10 kHz sample and command frames carry none (see docs/design.md: their
-sequence window protects them, and a MAC there would take bytes the Q16.16 values need).
+CurrentCommand, the frame the plant applies every sample, carries a 24-bit MAC in its last three
+bytes (AUTOSAR SecOC's 24-bit-MAC profile): BLAKE2s keyed with the run key, 3-byte digest, over
+the frame ID, the *full* tick index k of the sample it answers (4 bytes, little-endian: the
+freshness value, of which Seq carries the low 16 bits) and IqRef's 3 bytes. The plant knows the
+full k of every sample it published, so a recorded command replayed later, even 65 536 samples
+later when Seq repeats, fails its MAC; a forged one must guess 24 bits, and every refused one is
+counted (``rx_cmd_forged``) and named in the verdict. IqRef is Q16.16 A in 24 bits (±128 A):
+the firmware clamps it to ±i_max ≤ 100 A before it is sent, so the value is carried exactly.
+
+Cost: one keyed BLAKE2s, ~2.2 µs to sign and ~2.5 µs to check in CPython on the project's 2-core
+VM (benchmarks/frame_auth.py, docs/performance.md): a status frame at most 20 times a second per
+node, a command 10 000 times a second (the controller signs, the plant checks). The sample
+frames (SpeedFeedback, CurrentFeedback) carry none: their 8 bytes hold the Q16.16 speed and the
+Q4.11 currents bit-exact with the firmware, and their sequence window (canbus/e2e.py) is what
+guards them (docs/design.md).
 """
 
 from __future__ import annotations
@@ -38,10 +50,15 @@ def new_run_key() -> str:
     return secrets.token_hex(KEY_BYTES)
 
 
+COMMAND_MAC_OFFSET = 5  # CurrentCommand's Mac: bytes 5..7
+COMMAND_MAC_BYTES = 3
+_COMMAND_ID = frames.CURRENT_COMMAND.frame_id.to_bytes(2, "little")
+
+
 @functools.lru_cache(maxsize=16)
-def _keyed(key: bytes) -> Any:
+def _keyed(key: bytes, digest_size: int = 4) -> Any:
     """BLAKE2s with the key block already absorbed: each MAC copies it (half the cost of keying anew)."""
-    return hashlib.blake2s(key=key, digest_size=4)
+    return hashlib.blake2s(key=key, digest_size=digest_size)
 
 
 def frame_tag(key: bytes, frame_id: int, body: bytes | bytearray) -> bytes:
@@ -60,6 +77,43 @@ def frame_mac(key: bytes, frame_id: int, body: bytes | bytearray) -> int:
 def sign(data: bytearray, key: bytes | None, frame_id: int) -> None:
     """Write the Mac of an already packed frame into its bytes 4..7 (0 without a key)."""
     data[MAC_OFFSET : MAC_OFFSET + 4] = frame_tag(key, frame_id, data) if key else b"\0\0\0\0"
+
+
+def command_tag(key: bytes, k: int, data: bytes | bytearray) -> bytes:
+    """The 3-byte MAC of a CurrentCommand answering sample ``k`` (its IqRef in ``data[2:5]``)."""
+    h = _keyed(key, COMMAND_MAC_BYTES).copy()
+    h.update(_COMMAND_ID + (k & 0xFFFFFFFF).to_bytes(4, "little") + data[2:5])
+    return h.digest()
+
+
+def pack_command(data: bytearray, key: bytes | None, k: int, iqref_q16: int) -> None:
+    """Fill a CurrentCommand's 8 bytes: Seq of sample ``k``, IqRef (Q16.16 A, within ±128 A), Mac
+    (0 without a key)."""
+    frames.CURRENT_COMMAND.struct.pack_into(data, 0, k & frames.SEQ_MASK, iqref_q16 & 0xFFFF, iqref_q16 >> 16, 0, 0)
+    if key:
+        data[COMMAND_MAC_OFFSET:] = command_tag(key, k, data)
+
+
+def unpack_command(data: bytes | bytearray) -> tuple[int, int]:
+    """(Seq, IqRef raw) of a CurrentCommand's bytes."""
+    seq, lo, hi, _, _ = frames.CURRENT_COMMAND.struct.unpack_from(data)
+    return seq, hi << 16 | lo
+
+
+class CommandGuard:
+    """The plant's check of a received CurrentCommand against the sample it answers."""
+
+    def __init__(self, key_hex: str | None = None) -> None:
+        self.key = bytes.fromhex(key_hex) if key_hex else None
+        self.rejected = 0  #: commands whose MAC does not match (forged, corrupted or replayed)
+
+    def accept(self, data: bytes | bytearray, k: int) -> bool:
+        """True when the command (8 bytes, Seq already unwrapped to ``k``) is the run's controller's."""
+        key = self.key
+        if key is None or hmac.compare_digest(bytes(data[COMMAND_MAC_OFFSET:8]), command_tag(key, k, data)):
+            return True
+        self.rejected += 1
+        return False
 
 
 def pack_run_control(data: bytearray, key: bytes | None, command: int, counter: int, arg: int) -> None:

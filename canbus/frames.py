@@ -12,8 +12,12 @@ Hot path (raw integers, no scaling, a few hundred ns)::
     SPEED_FEEDBACK.struct.pack_into(buf, 0, seq, w_q16, theta_u16)
     seq, w_q16, theta_u16 = SPEED_FEEDBACK.struct.unpack_from(data)
 
+A 24-bit signal (struct has no 3-byte code) takes two struct slots: its low 16 bits, unsigned,
+then its high 8 bits, signed when the signal is, so ``value = high << 16 | low`` and
+``low, high = value & 0xFFFF, value >> 16`` (:func:`split24`, :func:`join24`).
+
 Meaning, too: the enumerations of states, commands, faults and flags (:class:`NodeState`,
-:class:`RunCommand`, :class:`FaultBit`, :class:`CommandFlag`, :class:`DriveFlag`) are checked at
+:class:`RunCommand`, :class:`FaultBit`, :class:`DriveFlag`) are checked at
 import against the DBC's value tables (``VAL_``), names and values, so the code cannot drift from
 the database; ``ENUM_SIGNALS`` says which signal each one describes.
 
@@ -47,7 +51,6 @@ __all__ = [
     "RUN_CONTROL",
     "SEQ_MASK",
     "SPEED_FEEDBACK",
-    "CommandFlag",
     "DbcLayoutError",
     "DriveFlag",
     "FaultBit",
@@ -57,9 +60,11 @@ __all__ = [
     "check_enums",
     "decode_message",
     "encode_message",
+    "join24",
     "load_frames",
     "seq16",
     "seq_unwrap",
+    "split24",
     "value_table",
 ]
 
@@ -109,14 +114,6 @@ class RunCommand(enum.IntEnum):
     DISABLE = 4
 
 
-class CommandFlag(enum.IntFlag):
-    """``Flags`` of CurrentCommand."""
-
-    IQ_CLAMPED = 1 << 0
-    FEEDBACK_TIMEOUT = 1 << 1  # safe output
-    ESO_ON = 1 << 2
-
-
 class DriveFlag(enum.IntFlag):
     """``DriveFlags`` of CurrentFeedback."""
 
@@ -130,7 +127,8 @@ class FrameSpec:
     """One bus frame, derived from the DBC.
 
     ``struct`` packs/unpacks the raw signal integers in the order of ``signal_names`` (ascending
-    start bit).  ``scales[i]`` converts raw → SI (SI = raw · scale + offset); ``offsets_bytes[i]``
+    start bit); a 24-bit signal takes two of its slots (low 16 bits, then high 8: see the module
+    docstring).  ``scales[i]`` converts raw → SI (SI = raw · scale + offset); ``offsets_bytes[i]``
     and ``sizes[i]`` give where signal *i* sits in the payload (bytes).
     """
 
@@ -151,8 +149,27 @@ class FrameSpec:
     counter_signal: str | None = None  # "Seq" (16 bit) or "Counter" (8 bit)
 
     def index(self, signal: str) -> int:
-        """Position of ``signal`` in the struct tuple."""
+        """Position of ``signal`` among ``signal_names`` (and the per-signal tuples)."""
         return self.signal_names.index(signal)
+
+    def to_slots(self, values: tuple[int, ...] | list[int]) -> tuple[int, ...]:
+        """The struct slots of raw signal values (a 24-bit signal split in two)."""
+        out: list[int] = []
+        for v, size in zip(values, self.sizes, strict=True):
+            out.extend(split24(v) if size == 3 else (v,))
+        return tuple(out)
+
+    def from_slots(self, slots: tuple[int, ...]) -> tuple[int, ...]:
+        """Raw signal values from the struct's slots (inverse of :meth:`to_slots`)."""
+        out, i = [], 0
+        for size in self.sizes:
+            if size == 3:
+                out.append(join24(slots[i], slots[i + 1]))
+                i += 2
+            else:
+                out.append(slots[i])
+                i += 1
+        return tuple(out)
 
     def new_message(self) -> Any:
         """A ``can.Message`` of this frame with a zeroed payload, to fill with ``struct.pack_into``
@@ -162,7 +179,7 @@ class FrameSpec:
         return can.Message(arbitration_id=self.frame_id, is_extended_id=False, data=bytearray(self.dlc))
 
 
-_INT_CODES = {8: "b", 16: "h", 32: "i", 64: "q"}
+_INT_CODES = {8: "b", 16: "h", 24: "Hb", 32: "i", 64: "q"}  # 24 bits: two slots, low 16 then high 8
 _FLOAT_CODES = {32: "f", 64: "d"}
 
 
@@ -180,7 +197,7 @@ def _struct_code(src: str, msg_name: str, sig: Any) -> str:
         if code is not None and not sig.is_signed:
             code = code.upper()
     if code is None:
-        raise DbcLayoutError(f"{where} is {sig.length} bits long; byte-aligned signals need 8/16/32/64")
+        raise DbcLayoutError(f"{where} is {sig.length} bits long; byte-aligned signals need 8/16/24/32/64")
     if getattr(sig, "multiplexer_ids", None) or getattr(sig, "is_multiplexer", False):
         raise DbcLayoutError(f"{where} is multiplexed; the hot path needs a fixed layout")
     return code
@@ -189,7 +206,7 @@ def _struct_code(src: str, msg_name: str, sig: Any) -> str:
 def _raw_limits(sig: Any, code: str) -> tuple[int, int]:
     """Raw integer range allowed by the DBC min/max intersected with the struct type's range."""
     bits = sig.length
-    if code.islower():
+    if sig.is_signed:
         lo, hi = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
     else:
         lo, hi = 0, (1 << bits) - 1
@@ -313,7 +330,6 @@ ENUM_SIGNALS: dict[type[enum.IntEnum] | type[enum.IntFlag], tuple[tuple[str, str
     NodeState: (("PlantStatus", "State"), ("ControllerStatus", "State"), ("CurrentFeedback", "DriveState")),
     RunCommand: (("RunControl", "Command"),),
     FaultBit: (("PlantStatus", "Faults"), ("ControllerStatus", "Faults")),
-    CommandFlag: (("CurrentCommand", "Flags"),),
     DriveFlag: (("CurrentFeedback", "DriveFlags"),),
 }
 
@@ -338,6 +354,16 @@ def check_enums(db: Any = None) -> None:
 
 
 check_enums()
+
+
+def split24(value: int) -> tuple[int, int]:
+    """The two struct slots of a 24-bit signal's raw value: (low 16 bits, high 8 bits)."""
+    return value & 0xFFFF, value >> 16
+
+
+def join24(low: int, high: int) -> int:
+    """A 24-bit signal's raw value from its two struct slots (``high`` signed when the signal is)."""
+    return high << 16 | low
 
 
 def seq16(k: int) -> int:

@@ -27,9 +27,9 @@ from typing import Any
 import can
 
 from canbus import frames
-from canbus.auth import RunControlGuard, StatusGuard, sign
+from canbus.auth import RunControlGuard, StatusGuard, pack_command, sign
 from canbus.e2e import SequenceWindow
-from canbus.frames import CommandFlag, FaultBit, NodeState, RunCommand
+from canbus.frames import FaultBit, NodeState, RunCommand
 from firmware_model.factory import make_controller
 from firmware_model.qformats import Q_I, Q_W
 from firmware_model.reference import ReferenceGenerator
@@ -37,7 +37,6 @@ from viz.signals import controller_columns
 
 HEARTBEAT_TIMEOUT_PERIODS = 3.5  # the plant's heartbeat is lost after 3.5 of its cycle times
 WARM_UP_STEPS = 200  # steps of a throw-away controller before the run (allocations, caches)
-_CLAMPED, _ESO_ON = int(CommandFlag.IQ_CLAMPED), int(CommandFlag.ESO_ON)
 _MALFORMED = int(FaultBit.MALFORMED_FRAME)
 _RUNNING = int(NodeState.RUNNING)
 _INV_Q16 = 2.0**-16  # Q16 raw -> SI: a power of two, so the product equals raw / 65536 exactly
@@ -106,9 +105,6 @@ class ControllerNode:
         self.iq_shift = _bus_shift(self._cur, "Iq", Q_I)  # CurrentFeedback.Iq counts → Q16 A
         self.msg_cmd = self._cmd.new_message()
         self.msg_status = self._cst.new_message()
-        self.i_max_q16 = int(round(config.i_max * (1 << Q_I)))
-        eso = config.controller_cfg.get("eso") or {}
-        self.eso_flag = _ESO_ON if eso.get("enabled", True) else 0
         self.status_every = max(1, round(self._cst.period_s / self.Ts))
         self.plant_heartbeat_ns = int(HEARTBEAT_TIMEOUT_PERIODS * frames.PLANT_STATUS.period_s * 1e9)
         stall = config.stall
@@ -141,7 +137,7 @@ class ControllerNode:
         self.stop_requested = False
         self.run_control = RunControlGuard()  # the runner gives these the run key (canbus/auth.py)
         self.peer_status = StatusGuard(frames.PLANT_STATUS.frame_id)
-        self.status_key: bytes | None = None  # signs ControllerStatus
+        self.run_key: bytes | None = None  # signs ControllerStatus and CurrentCommand
         self.t0_ns = 0
         self.events: list[tuple[int, str]] = []
 
@@ -238,9 +234,8 @@ class ControllerNode:
             self.faults &= ~int(FaultBit.FEEDBACK_TIMEOUT)
         wref = self.ref.at(k)
         iqref = self.ctrl.step(wref, w_raw, iq_q16, self.ref.slope(k))
-        flags = self.eso_flag | (_CLAMPED if iqref >= self.i_max_q16 or iqref <= -self.i_max_q16 else 0)
+        pack_command(self.msg_cmd.data, self.run_key, k, iqref)  # iqref is clamped to ±i_max ≤ 100 A: fits IqRef
         sat = self.ctrl.sat_count
-        self._cmd.struct.pack_into(self.msg_cmd.data, 0, k & frames.SEQ_MASK, iqref, flags, sat if sat < 255 else 255)
         self._send(self.msg_cmd, k)
         t_send = time.monotonic_ns() if self.t0_ns else 0
         self.last_k = k
@@ -286,7 +281,7 @@ class ControllerNode:
             faults |= int(FaultBit.HEARTBEAT_LOST)
         miss = min(self.missing_current + self.stale_samples + self.feedback_timeouts, 0xFF)  # saturating
         self._cst.struct.pack_into(self.msg_status.data, 0, self.state, faults, self.status_counter, miss, 0)
-        sign(self.msg_status.data, self.status_key, self._cst.frame_id)
+        sign(self.msg_status.data, self.run_key, self._cst.frame_id)
         self._send(self.msg_status, max(self.last_k, 0))
 
     def on_silence(self) -> None:
@@ -325,6 +320,7 @@ class ControllerNode:
             "rx_left_at_stop": self.rx_left_at_stop,
             "rx_left_at_stop_by_id": dict(self.rx_left_by_id),
             "saturations": self.ctrl.sat_count,
+            "iq_clamped_samples": getattr(self.ctrl, "clamp_count", 0),  # iq* at ±i_max (a designed limit)
             "saturations_by_site": dict(sat_counts) if sat_counts else {},
             "tx_dropped": getattr(self.bus, "tx_dropped", 0),
             "tx_errors": self.tx_errors,

@@ -71,7 +71,7 @@ def pong_main(interface: str, channel: str, cpu: int | None) -> int:
                 break
             if msg.arbitration_id != PING:
                 continue
-            answer.data = bytearray(pack(unpack(msg.data)[0], 0, 0, 0))
+            answer.data = bytearray(pack(unpack(msg.data)[0], 0, 0, 0, 0))  # Seq; IqRef and Mac 0
             try:
                 bus.send(answer)
             except can.CanError:

@@ -117,6 +117,10 @@ def fault_reasons(
     if refused_beats:  # status frames without the run key's MAC (or replayed): the host believed none of them
         add(f"foreign frames seen by the host: {refused_beats} status frame{'s' if refused_beats != 1 else ''} "
             "without the run key's MAC or replayed, not acted on", not faults_injected)  # fmt: skip
+    forged = int(plant.get("rx_cmd_forged", 0))
+    if forged:  # commands without the run key's MAC for the sample they name: the plant applied none
+        add(f"foreign frames seen by the plant: {forged} current command{'s' if forged != 1 else ''} "
+            "without the run key's MAC, not applied", not faults_injected)  # fmt: skip
     rejected = _rejected_frames(plant, ctrl)
     if rejected:
         who = "injected faults" if faults_injected else "foreign, malformed or out of the sequence window"
@@ -175,13 +179,13 @@ def skipped_periods(sig: dict[str, np.ndarray]) -> tuple[int, float, float, floa
     return total, (float(jumps[i]) + 1.0) * ts * 1e3, float(t[i]), total / (total + len(mp))
 
 
-FOREIGN_PLANT_COUNTERS = ("rx_unknown_id", "rx_malformed", "rx_cmd_future", "rx_impostor", "rx_run_control_rejected",
-                          "rx_status_rejected")
+FOREIGN_PLANT_COUNTERS = ("rx_unknown_id", "rx_malformed", "rx_cmd_future", "rx_cmd_forged", "rx_impostor",
+                          "rx_run_control_rejected", "rx_status_rejected")
 
 
 def _rejected_frames(plant: dict[str, Any], ctrl: dict[str, Any]) -> int:
     """Frames a node refused as not of this run: at the plant, unknown IDs, malformed commands,
-    commands for samples not yet published, frames with its own IDs, unsigned RunControl and
+    commands for samples not yet published or without the run key's MAC, frames with its own IDs, unsigned RunControl and
     unsigned status frames; at the controller, malformed frames, unsigned RunControl and status
     frames, and the out-of-window sequences that no
     re-synchronisation accounts for (canbus/e2e.py: each resync takes ``confirm - 1`` of them).

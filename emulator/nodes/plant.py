@@ -19,7 +19,7 @@ from typing import Any
 import can
 
 from canbus import frames
-from canbus.auth import RunControlGuard, StatusGuard, sign
+from canbus.auth import CommandGuard, RunControlGuard, StatusGuard, pack_command, sign
 from canbus.faults import injected_count
 from canbus.frames import DriveFlag, FaultBit, NodeState, RunCommand
 from emulator.physics import kernel
@@ -110,7 +110,8 @@ class PlantNode:
         self.reenable_requested = False
         self.run_control = RunControlGuard()  # the runner gives these the run key (canbus/auth.py)
         self.peer_status = StatusGuard(frames.CONTROLLER_STATUS.frame_id)
-        self.status_key: bytes | None = None  # signs PlantStatus
+        self.command_guard = CommandGuard()  # applies only commands with the run key's MAC
+        self.run_key: bytes | None = None  # signs PlantStatus
         self.faults = 0
         self._status_now = False  # the state changed: PlantStatus goes out this tick
         self.events: list[tuple[int, str]] = []  # (tick, text): watchdog trips, re-enables, ...
@@ -166,7 +167,7 @@ class PlantNode:
     def rehearsal_peer_frames(self, k: int) -> list[can.Message]:
         """The scratch controller of a rehearsal answers y_k with iq* = 0, sequence k."""
         msg = self._cmd.new_message()
-        self._cmd.struct.pack_into(msg.data, 0, k & frames.SEQ_MASK, 0, 0, 0)
+        pack_command(msg.data, None, k, 0)  # the rehearsal's scratch plant checks no MAC
         return [msg]
 
     # -- bus helpers -----------------------------------------------------------------------------
@@ -237,6 +238,7 @@ class PlantNode:
         recv = self.bus.recv
         cmd_id = self._cmd.frame_id
         unpack = self._cmd.struct.unpack_from
+        guard = self.command_guard
         log = self.log
         target = k - 1
         while True:
@@ -254,7 +256,8 @@ class PlantNode:
                     self.rx_malformed += 1
                     self.faults |= _MALFORMED
                     continue
-                seq, iq_raw, _flags, _sat = unpack(msg.data)
+                data = msg.data
+                seq, iq_lo, iq_hi, _, _ = unpack(data)
                 kc = frames.seq_unwrap(target, seq)
                 if kc > k or kc < 0 or kc <= k - CMD_MEMORY:  # future or ancient sample: corrupt counter
                     self.rx_bad += 1
@@ -264,6 +267,11 @@ class PlantNode:
                         self.rx_cmd_ancient += 1
                     self.faults |= _MALFORMED
                     continue
+                if guard.key is not None and not guard.accept(data, kc):
+                    self.rx_bad += 1  # not the run's controller: never applied, and it blocks no genuine one
+                    self.faults |= _MALFORMED
+                    continue
+                iq_raw = iq_hi << 16 | iq_lo
                 if kc in self.cmds or kc <= self.cmd_seq:
                     self.rx_stale += 1  # duplicate, or older than the one applied
                     if kc in self.cmds:
@@ -374,7 +382,7 @@ class PlantNode:
         miss = min(self.late_commands + self.overruns, 0xFF)  # saturating: the report holds the count
         faults = self.faults | (int(FaultBit.OVERRUN) if self.overruns else 0)
         self._pst.struct.pack_into(self.msg_status.data, 0, self.state, faults, self.status_counter, miss, 0)
-        sign(self.msg_status.data, self.status_key, self._pst.frame_id)
+        sign(self.msg_status.data, self.run_key, self._pst.frame_id)
         self._send(self.msg_status, k, t_s)
         self.tx_status_frames += 1
 
@@ -416,6 +424,7 @@ class PlantNode:
             "rx_cmd_future": self.rx_cmd_future,
             "rx_cmd_ancient": self.rx_cmd_ancient,
             "rx_impostor": self.rx_impostor,
+            "rx_cmd_forged": self.command_guard.rejected,
             "rx_stale_or_duplicate": self.rx_stale,
             "rx_run_control": self.rx_run_control,
             "rx_run_control_rejected": self.run_control.rejected,

@@ -16,7 +16,7 @@ from typing import Any
 import can
 
 from canbus import frames
-from canbus.auth import RunControlGuard, StatusGuard, sign
+from canbus.auth import RunControlGuard, StatusGuard, pack_command, sign
 from canbus.frames import NodeState, RunCommand
 from viz.signals import controller_columns
 
@@ -53,7 +53,7 @@ class ScriptedSource:
         self.stop_requested = False
         self.run_control = RunControlGuard()  # the runner gives these the run key (canbus/auth.py)
         self.peer_status = StatusGuard(frames.PLANT_STATUS.frame_id)
-        self.status_key: bytes | None = None  # signs ControllerStatus
+        self.run_key: bytes | None = None  # signs ControllerStatus and CurrentCommand
         self._cmd = frames.CURRENT_COMMAND
         self._speed = frames.SPEED_FEEDBACK
         self._status = frames.CONTROLLER_STATUS
@@ -94,7 +94,7 @@ class ScriptedSource:
         k = frames.seq_unwrap(self.last_k, seq) if self.last_k >= 0 else seq
         if k <= self.last_k:
             return False
-        self._cmd.struct.pack_into(self.msg.data, 0, seq, self.iq_raw(k), 0, 0)
+        pack_command(self.msg.data, self.run_key, k, self.iq_raw(k))
         self.bus.send(self.msg)
         self.last_k = k
         self.samples += 1
@@ -109,7 +109,7 @@ class ScriptedSource:
     def send_status(self) -> None:
         self.status_counter = (self.status_counter + 1) & 0xFF
         self._status.struct.pack_into(self.msg_status.data, 0, self.state, 0, self.status_counter, 0, 0)
-        sign(self.msg_status.data, self.status_key, self._status.frame_id)
+        sign(self.msg_status.data, self.run_key, self._status.frame_id)
         self.bus.send(self.msg_status)
 
     def counters(self) -> dict[str, Any]:

@@ -32,7 +32,7 @@ from typing import Any
 
 import can
 
-from canbus.auth import RunControlGuard, StatusGuard, sign
+from canbus.auth import CommandGuard, RunControlGuard, StatusGuard, sign
 from canbus.bus import open_bus, refresh_peers
 from canbus.frames import RUN_CONTROL, NodeState, RunCommand
 from emulator.runtime.lifeline import STOP_SIGNALS
@@ -63,7 +63,7 @@ class NodeSpec:
     rehearse: bool = True  # rehearse before T0 (emulator/runtime/rehearsal.py)
     spin_us: float = 25.0  # a paced node busy-waits this last stretch before each tick; a served one polls it before each sample
     trace: str | None = None  # shared-memory name of the bus trace this node keeps (the plant's)
-    run_key: str | None = None  # hex key of the run's RunControl MACs (canbus/auth.py); None: accept any
+    run_key: str | None = None  # hex key of the run's frame MACs (canbus/auth.py); None: accept any
 
 
 Build = Callable[..., Node]
@@ -94,8 +94,10 @@ def run_node(spec: NodeSpec, build: Build) -> int:
     bus = open_bus(spec.interface, spec.channel)
     node = build(bus, ring=ring, trace=trace)
     node.run_control = RunControlGuard(spec.run_key)
-    node.status_key = bytes.fromhex(spec.run_key) if spec.run_key else None  # signs its own status frames
+    node.run_key = bytes.fromhex(spec.run_key) if spec.run_key else None  # signs its status frames and commands
     node.peer_status = StatusGuard(node.peer_status.frame_id, spec.run_key)  # checks its peer's
+    if hasattr(node, "command_guard"):  # the plant: applies only the run's controller's commands
+        node.command_guard = CommandGuard(spec.run_key)
     if hasattr(node, "abort"):
         node.abort = signalled  # long waits inside the node (an injected stall) end on a stop signal
     scratch: Rehearsal | None = None
@@ -168,7 +170,7 @@ def await_start(node: Node, start: StartTime, trace: FrameLog | None) -> tuple[i
         if now >= next_beat:
             fields.update(State=NodeState.READY, Counter=beats & 0xFF)
             spec.struct.pack_into(beat.data, 0, *fields.values())
-            sign(beat.data, node.status_key, spec.frame_id)
+            sign(beat.data, node.run_key, spec.frame_id)
             node.status_counter = beats & 0xFF  # its running heartbeats go on from here: still fresh
             try:
                 bus.send(beat)

@@ -16,9 +16,11 @@ import time
 
 import can
 
-from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK, CommandFlag
+from canbus.auth import pack_command
+from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK
 
 ACK_IDS = 0x7F0
+PEER_KEY = bytes(range(16))  # the controller role's run key: tests check its commands' MACs with it
 
 
 def _frame(msg: can.Message) -> list:
@@ -67,16 +69,12 @@ def main() -> int:
                 continue  # another receiver's ack (ids 0x7F0-0x7FF are reserved for acks)
             frames.append(_frame(msg))
             if args.role == "controller":
-                # answer SpeedFeedback(k) with CurrentCommand(k, iq* = -speed / 2) using the DBC structs
+                # answer SpeedFeedback(k) with CurrentCommand(k, iq* = -speed / 2), signed with PEER_KEY
                 if msg.arbitration_id == SPEED_FEEDBACK.frame_id:
                     seq, w_q16, _theta = SPEED_FEEDBACK.struct.unpack_from(msg.data)
-                    bus.send(
-                        can.Message(
-                            arbitration_id=CURRENT_COMMAND.frame_id,
-                            is_extended_id=False,
-                            data=CURRENT_COMMAND.struct.pack(seq, -(w_q16 // 2), CommandFlag.ESO_ON, 0),
-                        )
-                    )
+                    data = bytearray(CURRENT_COMMAND.dlc)
+                    pack_command(data, PEER_KEY, seq, -(w_q16 // 2))
+                    bus.send(can.Message(arbitration_id=CURRENT_COMMAND.frame_id, is_extended_id=False, data=data))
             elif args.role == "echo":
                 bus.send(
                     can.Message(

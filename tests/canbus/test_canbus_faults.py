@@ -8,12 +8,14 @@ import can
 import cantools
 import pytest
 
+from canbus.auth import pack_command
 from canbus.faults import FAULT_KEYS, FaultInjector, FrameValidator, validate_faults
 from canbus.frames import CURRENT_COMMAND, DATABASE, FRAMES_BY_ID, PLANT_STATUS
 
 
 def _cmd(k: int) -> can.Message:
-    data = CURRENT_COMMAND.struct.pack(k & 0xFFFF, 1000 * k, 0, 0)
+    data = bytearray(8)
+    pack_command(data, None, k, (1000 * k) % (1 << 23))  # IqRef: a distinct value per k within ±128 A
     return can.Message(timestamp=1.0, arbitration_id=CURRENT_COMMAND.frame_id, is_extended_id=False,
                        data=data)
 
@@ -131,7 +133,9 @@ def test_schema_defaults() -> None:
 
 
 def _cc(seq: int, n: int = 8) -> bytes:
-    return CURRENT_COMMAND.struct.pack(seq, 0, 0, 0)[:n]
+    data = bytearray(8)
+    pack_command(data, None, seq, 0)
+    return bytes(data[:n])
 
 
 def test_validator_classes_on_a_known_sequence() -> None:

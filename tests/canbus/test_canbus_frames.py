@@ -24,7 +24,7 @@ from canbus.frames import (
 # docs/interfaces.md, frame table: the independent expectation for the derived layouts
 DOC_TABLE = {
     "RunControl": (0x050, "<BBHI", ("Command", "Counter", "Arg", "Mac"), "HOST", None),
-    "CurrentCommand": (0x100, "<HiBB", ("Seq", "IqRef", "Flags", "SatCount"), "CONTROLLER", 1e-4),
+    "CurrentCommand": (0x100, "<HHbHB", ("Seq", "IqRef", "Mac"), "CONTROLLER", 1e-4),  # 24-bit: two slots each
     "SpeedFeedback": (0x110, "<HiH", ("Seq", "Speed", "Angle"), "PLANT", 1e-4),
     "CurrentFeedback": (0x120, "<HhhBB", ("Seq", "Id", "Iq", "DriveState", "DriveFlags"), "PLANT", 1e-4),
     "PlantStatus": (0x701, "<BBBBI", ("State", "Faults", "Counter", "MissCount", "Mac"), "PLANT", 0.1),
@@ -65,10 +65,10 @@ def test_struct_equals_cantools_codec(name: str, data) -> None:
     values = data.draw(raw_values(name))
     msg = DATABASE.get_message_by_name(name)
     buf = bytearray(spec.dlc)
-    spec.struct.pack_into(buf, 0, *values)
+    spec.struct.pack_into(buf, 0, *spec.to_slots(values))
     ref = msg.encode(dict(zip(spec.signal_names, values, strict=True)), scaling=False)
     assert bytes(buf) == bytes(ref)
-    assert spec.struct.unpack_from(ref) == values
+    assert spec.from_slots(spec.struct.unpack_from(ref)) == values
     raw = msg.decode(bytes(buf), scaling=False, decode_choices=False)
     assert tuple(raw[n] for n in spec.signal_names) == values
     si = decode_message(spec.frame_id, buf)
@@ -82,7 +82,8 @@ def test_struct_equals_cantools_codec(name: str, data) -> None:
 def test_any_payload_decodes_with_cantools(name: str, payload: bytes) -> None:
     spec = FRAMES[name]
     si = decode_message(spec.frame_id, payload)
-    for n, v, scale in zip(spec.signal_names, spec.struct.unpack_from(payload), spec.scales, strict=True):
+    raw = spec.from_slots(spec.struct.unpack_from(payload))
+    for n, v, scale in zip(spec.signal_names, raw, spec.scales, strict=True):
         assert si[n] == pytest.approx(v * scale, rel=1e-12, abs=0)
 
 
@@ -97,7 +98,7 @@ def test_encode_message_si_round_trip() -> None:
     [
         (" SG_ Mac : 32|32@1+", " SG_ Mac : 36|24@1+", "byte boundary"),
         (" SG_ Speed : 16|32@1-", " SG_ Speed : 23|32@0-", "big-endian"),
-        (" SG_ Angle : 48|16@1+", " SG_ Angle : 48|12@1+", "8/16/32/64"),
+        (" SG_ Angle : 48|16@1+", " SG_ Angle : 48|12@1+", "8/16/24/32/64"),
         (" SG_ Angle : 48|16@1+", " SG_ Angle : 40|16@1+", "overlap"),
     ],
 )

@@ -24,7 +24,7 @@ def _traffic(n: int = 300) -> np.ndarray:
         fr[2 * k] = (t, SPEED_FEEDBACK.frame_id, 8,
                      tuple(SPEED_FEEDBACK.struct.pack(k, 65536 * k - 70000, (1000 * k) & 0xFFFF)), 0)
         fr[2 * k + 1] = (t + 3.7e-5, CURRENT_COMMAND.frame_id, 8,
-                         tuple(CURRENT_COMMAND.struct.pack(k, -3000 * k, k & 7, min(k, 255))), 1)
+                         tuple(CURRENT_COMMAND.struct.pack(*CURRENT_COMMAND.to_slots((k, -3000 * k, k & 0xFF)))), 1)
     fr[-1] = (n * 1e-4, 0x101, 3, (1, 2, 3, 0, 0, 0, 0, 0), 1)  # an unknown-ID, short frame
     return fr
 

@@ -6,6 +6,7 @@ tests/canbus -q`` (a qemu guest; this host's kernel has no CAN).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from pathlib import Path
 
@@ -13,7 +14,8 @@ import can
 import pytest
 
 from canbus.bus import open_bus
-from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK, CommandFlag, decode_message
+from canbus.frames import CURRENT_COMMAND, SPEED_FEEDBACK, decode_message
+from tests.canbus.peer import PEER_KEY
 
 pytestmark = [
     pytest.mark.vcan,
@@ -42,7 +44,9 @@ def test_socketcan_vcan0_round_trip_between_processes_decoded_with_dbc(spawn) ->
             si = decode_message(reply.arbitration_id, reply.data)
             assert si["Seq"] == k
             assert si["IqRef"] == pytest.approx(-speed / 2, abs=2**-16)
-            assert int(si["Flags"]) == CommandFlag.ESO_ON
+            # the Mac, recomputed with hashlib from the DBC's description: ID, the full k, IqRef's bytes
+            body = CURRENT_COMMAND.frame_id.to_bytes(2, "little") + k.to_bytes(4, "little") + bytes(reply.data[2:5])
+            assert si["Mac"] == int.from_bytes(hashlib.blake2s(body, key=PEER_KEY, digest_size=3).digest(), "little")
     finally:
         bus.shutdown()
     got = peer.result(timeout=120)["frames"]

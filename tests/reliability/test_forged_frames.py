@@ -253,3 +253,92 @@ few hundred to thousands a second): the run completes every tick, the
     assert verdict["status"] == "completed-with-faults"
     assert any("frames rejected (foreign" in r or "foreign frames seen by the host" in r for r in verdict["failing"]), verdict
     assert assert_only_the_plants_samples_were_used(run_dir) > 1000  # no random frame reached the law
+
+
+def test_a_current_command_is_applied_only_with_the_run_key_for_the_sample_it_answers():
+    """canbus/auth.py against the DBC's statement of CurrentCommand's Mac, computed here with
+    hashlib: BLAKE2s (3-byte digest) over the ID, the full tick index and IqRef's bytes."""
+    import hashlib
+
+    from canbus.auth import CommandGuard, new_run_key, pack_command
+
+    key_hex = new_run_key()
+    key = bytes.fromhex(key_hex)
+    fid = frames.CURRENT_COMMAND.frame_id
+
+    def command(k: int, iq: int, with_key: bytes | None = key) -> bytearray:
+        data = bytearray(8)
+        pack_command(data, with_key, k, iq)
+        return data
+
+    d = command(70_000, -5 * 65536 - 3)
+    raw = frames.decode_message(fid, d, scaling=False)
+    assert raw["Seq"] == 70_000 & 0xFFFF and raw["IqRef"] == -5 * 65536 - 3  # the DBC's 24-bit field, by cantools
+    body = fid.to_bytes(2, "little") + (70_000).to_bytes(4, "little") + bytes(d[2:5])
+    assert raw["Mac"] == int.from_bytes(hashlib.blake2s(body, key=key, digest_size=3).digest(), "little")
+    g = CommandGuard(key_hex)
+    assert g.accept(d, 70_000)
+    assert not g.accept(d, 70_000 + 65_536)  # the same bytes a Seq wrap later: a replay
+    flipped = bytearray(d)
+    flipped[3] ^= 0x04  # one bit of IqRef changed
+    assert not g.accept(flipped, 70_000)
+    assert not g.accept(command(70_001, 10 * 65536, with_key=None), 70_001)  # unsigned
+    assert not g.accept(command(70_002, 0, with_key=bytes(16)), 70_002)  # another run's key
+    assert g.rejected == 4
+    assert CommandGuard().accept(command(5, 1, with_key=None), 5)  # without a key (lockstep): taken
+    for iq in (100 * 65536, -100 * 65536):  # ±i_max at its largest, carried exactly
+        assert frames.decode_message(fid, command(1, iq))["IqRef"] == iq / 65536
+
+
+def assert_only_the_controllers_commands_were_applied(run_dir) -> int:
+    """Every tick the drive ran, the current it was given is what the controller computed for the
+    sample that command answers (the controller's iqref_raw of that sample, in the DBC's Q16 A).
+    A forged command the plant took breaks the equality at that tick, at any noise level.
+    Returns the ticks checked."""
+    cols = ["cmd_seq", "iq_cmd", "drive_state", "iqref_raw", "ctrl_processed"]
+    sig = pq.read_table(run_dir / "signals.parquet", columns=cols).to_pydict()
+    seq, iq_cmd, state, iqref_raw, processed = (np.asarray(sig[c], dtype=float) for c in cols)
+    scale = frames.DATABASE.get_message_by_name("CurrentCommand").get_signal_by_name("IqRef").scale
+    ran = (state == NodeState.RUNNING) & (seq >= 0)
+    answered = seq[ran].astype(int)
+    assert np.all(processed[answered] > 0), "the drive applied a command for a sample the controller never answered"
+    assert np.array_equal(iq_cmd[ran], iqref_raw[answered] * scale), "the drive applied a current the controller never sent"
+    return int(ran.sum())
+
+
+def test_forged_current_commands_racing_the_controller_are_never_applied(tmp_path):
+    """A foreign process answers every SpeedFeedback it sees with a CurrentCommand of the same
+    Seq and +10 A, racing the controller (it answers without computing, so it often wins): the
+    plant applies none of them, counts them, the verdict names them, and every tick's current is
+    the controller's."""
+    ch = channel()
+    p, out_dir = _start(tmp_path, "paper_dist", "--duration", "3.0", "--viz", "off", "--channel", ch,
+                        "--interface", "unixcan", "--fail-on-faults", "auto")  # fmt: skip
+    try:
+        run_dir = _wait_running(out_dir)
+        speed_only = [{"can_id": frames.SPEED_FEEDBACK.frame_id, "can_mask": 0x7FF, "extended": False}]
+        forged = 0
+        with can.Bus(interface="unixcan", channel=ch, can_filters=speed_only) as spy:
+            time.sleep(0.3)
+            end = time.monotonic() + 1.5
+            data = bytearray(8)
+            while time.monotonic() < end:
+                m = spy.recv(0.05)
+                if m is None or m.arbitration_id != frames.SPEED_FEEDBACK.frame_id:
+                    continue
+                seq = struct.unpack_from("<H", m.data)[0]
+                frames.CURRENT_COMMAND.struct.pack_into(data, 0, seq, *frames.split24(10 * 65536), 0xBEEF, 0x5A)
+                spy.send(can.Message(arbitration_id=frames.CURRENT_COMMAND.frame_id, is_extended_id=False, data=data))
+                forged += 1
+    except BaseException:
+        p.kill()
+        raise
+    _out, err = p.communicate(timeout=120)
+    assert p.returncode in (0, 1), err
+    assert forged >= 50, forged  # as many as this process answered beside two SCHED_FIFO nodes
+    assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 30000
+    faults = json.loads((run_dir / "faults.json").read_text())
+    assert faults["plant"]["rx_cmd_forged"] >= 1, faults["plant"]
+    verdict = faults["status"]
+    assert any("foreign frames seen by the plant" in r for r in verdict["failing"]), verdict
+    assert assert_only_the_controllers_commands_were_applied(run_dir) > 1000
