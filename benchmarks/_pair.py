@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from emulator.analysis.floor import run_floor_in_subprocess
 from emulator.run.orchestrator import RunOptions, run
 from emulator.run.scenario import load_scenario
 from emulator.runtime.realtime import pick_rt_cpu
+from emulator.timing.floor import run_floor_in_subprocess
 
 
 def floor(seconds: float, cpu: int | None) -> dict[str, Any]:
@@ -38,7 +38,7 @@ def loaded_floor(seconds: float, cpu: int | None, busy_cpu: int | None,
     import sys
     import time
 
-    from emulator.analysis.floor import start_duty_subprocess
+    from emulator.timing.floor import start_duty_subprocess
 
     if duty is None:
         code = f"import os,time\nos.sched_setaffinity(0,{{{busy_cpu}}})\nend=time.monotonic()+{seconds + 5}\n" \

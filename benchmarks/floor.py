@@ -11,7 +11,7 @@ import argparse
 import json
 import sys
 
-from emulator.analysis.floor import FloorError, busy_loop_floor, format_floor, run_floor_in_subprocess
+from emulator.timing.floor import FloorError, busy_loop_floor, format_floor, run_floor_in_subprocess
 
 
 def main(argv: list[str] | None = None) -> int:

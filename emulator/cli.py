@@ -502,9 +502,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_timing(args: argparse.Namespace) -> int:
     import time
 
-    from emulator.analysis.bus_timing import BusTimingError
-    from emulator.analysis.floor import FloorError
     from emulator.timing import TimingCheckError, TimingOptions, check_options, run_timing
+    from emulator.timing.bus_timing import BusTimingError
+    from emulator.timing.floor import FloorError
 
     try:
         cpus = tuple(int(c) for c in _items(args.cpus, "--cpus")) if args.cpus else ()

@@ -33,7 +33,7 @@ from canbus.frames import FaultBit, NodeState, RunCommand
 from firmware_model.factory import make_controller
 from firmware_model.qformats import Q_I, Q_W
 from firmware_model.reference import ReferenceGenerator
-from viz.signals import controller_columns
+from telemetry.signals import controller_columns
 
 HEARTBEAT_TIMEOUT_PERIODS = 3.5  # the plant's heartbeat is lost after 3.5 of its cycle times
 WARM_UP_STEPS = 200  # steps of a throw-away controller before the run (allocations, caches)

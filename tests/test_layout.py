@@ -15,17 +15,17 @@ import pytest
 
 from tests.conftest import REPO
 
-PACKAGES = ("emulator", "firmware_model", "canbus", "viz")
+PACKAGES = ("emulator", "firmware_model", "canbus", "telemetry", "viz")
 
 # The rooms, bottom up: a module may import its own room's modules and those of lower rooms only.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("canbus", "emulator.physics", "firmware_model"),  # the bus; the plant's physics; the controllers
-    ("viz",),  # telemetry rings, signal declarations, Rerun
+    ("telemetry",),  # the telemetry rings and the one declaration of every signal
     ("emulator.runtime",),  # pacing, process set-up, shared memory, the node runner
     ("emulator.nodes", "firmware_model.node"),  # the bus nodes
-    ("emulator.analysis",),  # metrics, timing statistics, the floor, summaries
-    ("emulator.run",),  # scenarios, the host, lockstep, replay, the run folder
-    ("emulator.study", "emulator.timing"),  # many lockstep cases on Dask: tune, sweep, Pareto; the timing check
+    ("emulator.analysis", "viz"),  # record math: metrics, timing statistics, summaries; Rerun
+    ("emulator.run",),  # scenarios, the host, lockstep, replay, the run folder, the verdict
+    ("emulator.study", "emulator.timing"),  # many lockstep cases on Dask: tune, sweep, Pareto; the timing check and its probes
     ("emulator.bench",),  # the paper's benchmark and the studies that judge it
     ("emulator.cli", "emulator"),  # the command line (and the package's face)
 )
@@ -85,9 +85,20 @@ def test_no_file_imports_another_in_a_loop():
 def test_rooms_import_only_downward():
     up = sorted(
         f"{a} -> {b}" for a, targets in _graph().items() for b in targets
-        if b not in ("emulator", "firmware_model", "canbus", "viz") and _layer(b) > _layer(a)
+        if b not in PACKAGES and _layer(b) > _layer(a)
     )  # fmt: skip
     assert up == []
+
+
+def test_the_nodes_know_no_viewer_and_the_record_math_no_bus():
+    """Rerun is a consumer at the top: no node, runtime or firmware module imports viz/; the
+    analysis of a record imports neither the runtime nor the bus."""
+    graph = _graph()
+    below_viz = ("firmware_model", "emulator.runtime", "emulator.nodes", "telemetry", "canbus")
+    assert sorted(f"{a} -> {b}" for a, bs in graph.items() if a.startswith(below_viz)
+                  for b in bs if b == "viz" or b.startswith("viz.")) == []  # fmt: skip
+    assert sorted(f"{a} -> {b}" for a, bs in graph.items() if a.startswith("emulator.analysis")
+                  for b in bs if b.startswith(("emulator.runtime", "canbus"))) == []  # fmt: skip
 
 
 def _loaded_by(code: str) -> list[str]:

@@ -1,8 +1,8 @@
-"""viz package: telemetry rings and the Rerun visualisation of a run.
+"""viz package: the Rerun front end of a run, a consumer of its telemetry (telemetry/).
 
-ring.TelemetryRing   shared-memory ring the real-time loops write (one row per tick)
 process              `python -m viz.process`: rings -> Rerun (live viewer, recording.rrd)
 entities             ring column -> entity path / legend name (with units)
+derived              signals computed from the rows (bus rates, events, drive state names)
 blueprint            the default viewer layout (live window / whole run)
 multi                one recording comparing several controllers
 rrd_read             read a .rrd back with Rerun's own reader

@@ -1,6 +1,6 @@
 """Which series a ring's columns become, where they are plotted, and how they are drawn.
 
-The declarations are viz/signals.py's (one per signal: series path, legend with unit, style).
+The declarations are telemetry/signals.py's (one per signal: series path, legend with unit, style).
 Columns a ring has beyond them go under ``/controller/<name>`` (under ``/controller/<role>/<name>``
 if that path is already taken). ``k`` and ``t`` are the timeline (``sim_time``), not series;
 signals declared ``recorded=False`` (absolute clocks) stay in signals.parquet only. Where a series
@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from viz.signals import Style, signal
+from telemetry.signals import Style, signal
 
 __all__ = ["ESO_DISTURBANCE", "PLOT_ORIGINS", "Series", "map_columns", "plot_of", "ring_role"]
 

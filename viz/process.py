@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from viz.ring import RingError, TelemetryRing
+from telemetry.ring import RingError, TelemetryRing
 
 if TYPE_CHECKING:
     import rerun as rr

@@ -5,7 +5,7 @@ Inputs are the dicts written to the run folder: ``metrics`` from
 :func:`emulator.analysis.timing_stats.timing_stats` result}, ``faults`` (any nested dict of counters /
 event lists: rendered generically), and
 ``extra`` with optional keys ``run_id``, ``run_dir``, ``mode``, ``duration_s``, ``Ts_us``,
-``floor`` (:func:`emulator.analysis.floor.busy_loop_floor` result), ``bus_load`` (dict), ``notes``
+``floor`` (:func:`emulator.timing.floor.busy_loop_floor` result), ``bus_load`` (dict), ``notes``
 (list of str); other keys are listed as they are. Missing pieces are left out, never an error.
 
 Timing is judged against the floor: ``× floor`` = the process's overrun rate (ticks whose work

@@ -13,7 +13,7 @@ Definitions (also stored under ``"definitions"`` in the returned dict):
 * longest miss run: the longest run of consecutive missed periods along the time line, where a
   period is missed when it was skipped or its tick overran;
 * rates: overrun_rate = overruns / ticks; skipped_rate = skipped / (ticks + skipped). The
-  bare-loop floor (:mod:`emulator.analysis.floor`) measures lost periods of a loop that does no work, for
+  bare-loop floor (:mod:`emulator.timing.floor`) measures lost periods of a loop that does no work, for
   which both coincide; the reports divide overrun_rate by the floor's miss_rate (``× floor``);
 * histogram: 1 µs bins [b, b+1) for b = 0..999 stored as ``[[b, count], ...]`` (non-zero bins
   only), plus ``underflow`` (< 0 µs), ``overflow`` (>= 1000 µs) and the first overflow ticks as

@@ -27,7 +27,7 @@ from emulator.physics.kernel import PHYS_COLUMNS
 from emulator.physics.params import PlantParams
 from emulator.physics.plant import Plant
 from emulator.runtime.realtime import monotonic_ns
-from viz.signals import PLANT_COLUMNS
+from telemetry.signals import PLANT_COLUMNS
 
 # plain ints of the DBC's flags for the per-tick code (an IntFlag operator runs Python code)
 _VOLTAGE_LIMITED, _CURRENT_CLAMPED, _WATCHDOG_TRIPPED = (
@@ -38,7 +38,7 @@ CMD_MEMORY = 32  # received commands kept, in ticks (a command older than this i
 HEARTBEAT_TIMEOUT_PERIODS = 3.5  # the controller's heartbeat is lost after 3.5 of its cycle times
 PHYS_SLICE = slice(PLANT_COLUMNS.index(PHYS_COLUMNS[0]), PLANT_COLUMNS.index(PHYS_COLUMNS[-1]) + 1)
 if tuple(PLANT_COLUMNS[PHYS_SLICE]) != PHYS_COLUMNS:
-    raise ImportError("viz.signals.PLANT_SIGNALS must hold the kernel's PHYS_COLUMNS as one block, in order")
+    raise ImportError("telemetry.signals.PLANT_SIGNALS must hold the kernel's PHYS_COLUMNS as one block, in order")
 
 
 @dataclass(frozen=True, slots=True)

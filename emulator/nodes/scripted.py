@@ -18,7 +18,7 @@ import can
 from canbus import frames
 from canbus.auth import RunControlGuard, StatusGuard, pack_command, sign
 from canbus.frames import NodeState, RunCommand
-from viz.signals import controller_columns
+from telemetry.signals import controller_columns
 
 AMPLITUDE_A = 0.5  # [A] of the square wave
 HALF_PERIOD_S = 0.05  # [s]: +A for 50 ms, −A for 50 ms

@@ -48,9 +48,9 @@ def collect_run(
     fail_on_faults: str = "auto",
 ) -> dict[str, Any]:
     """Write every file of the run folder from what was recorded; returns the summary data
-    (``verdict``: the run's :class:`~emulator.analysis.verdict.Verdict`)."""
+    (``verdict``: the run's :class:`~emulator.run.verdict.Verdict`)."""
     from emulator.analysis.report import format_console_summary, format_summary_md
-    from emulator.analysis.verdict import judge
+    from emulator.run.verdict import judge
 
     _, p_rows, _ = plant_ring.read_since(0)
     _, c_rows, _ = ctrl_ring.read_since(0)

@@ -223,7 +223,7 @@ def lockstep_signals(
     """Run the scenario in lockstep in memory; the signals as signals.parquet holds them."""
     from emulator.run.runfolder import merge_signals
     from firmware_model.node import build_controller
-    from viz.signals import PLANT_COLUMNS, controller_columns
+    from telemetry.signals import PLANT_COLUMNS, controller_columns
 
     pr = RowCollector(PLANT_COLUMNS, sc.n_ticks)
     cr = RowCollector(controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS), sc.n_ticks)

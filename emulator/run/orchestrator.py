@@ -28,7 +28,6 @@ from typing import Any
 from canbus.auth import new_run_key
 from canbus.claim import ChannelBusyError, ChannelClaim, PrivateFolderError
 from canbus.frames import NodeState, RunCommand
-from emulator.analysis.verdict import EXIT_COMPLETED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OUTPUT
 from emulator.run import adapt
 from emulator.run.host import Host
 from emulator.run.leftovers import clean_leftovers
@@ -36,6 +35,7 @@ from emulator.run.node_process import node_spec_json
 from emulator.run.outdir import OutputError
 from emulator.run.runfolder import discard_run_dir, make_run_dir, write_scenario
 from emulator.run.scenario import Scenario
+from emulator.run.verdict import EXIT_COMPLETED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OUTPUT
 from emulator.runtime import knobs
 from emulator.runtime.cpu_claim import CpuBusyError, CpuClaim, claim_cpus, release_cpus
 from emulator.runtime.isolation import Isolation, format_cpu_list, isolate_cpu, restore
@@ -63,7 +63,7 @@ class RunOptions:
     quiet: bool = False
     bus_logs: tuple[str, ...] = ("blf",)  # traffic log formats: blf, asc (Vector), log (candump -l)
     controller: str = "controller"  # "scripted": the scripted source answers instead (plant-alone runs)
-    fail_on_faults: str = "auto"  # auto | always | never (emulator/analysis/verdict.py)
+    fail_on_faults: str = "auto"  # auto | always | never (emulator/run/verdict.py)
     wait: bool = False  # a real-time run whose CPUs another run holds waits for it (else: refused)
 
 
@@ -152,8 +152,8 @@ class _Shared:
 
     @classmethod
     def create(cls, tag: str, sc: Scenario, ctrl_columns: list[str]) -> _Shared:
-        from viz.ring import TelemetryRing
-        from viz.signals import PLANT_COLUMNS
+        from telemetry.ring import TelemetryRing
+        from telemetry.signals import PLANT_COLUMNS
 
         rows, frames = cls.capacities(sc)
         return cls(
@@ -179,7 +179,7 @@ class _Shared:
 
 def _controller_columns(sc: Scenario, opts: RunOptions) -> list[str]:
     from firmware_model.node import build_controller
-    from viz.signals import controller_columns
+    from telemetry.signals import controller_columns
 
     if opts.controller == "scripted" and not opts.lockstep:
         return controller_columns()
@@ -192,7 +192,7 @@ SHM_SHARE = 0.8  # of the memory available (and of /dev/shm's free space) a run'
 def shared_bytes(sc: Scenario, opts: RunOptions) -> int:
     """Bytes of shared memory a run keeps for its length: both telemetry rings (float64 per
     column and tick) and the plant's bus trace (:data:`FRAME_RECORD` bytes a frame)."""
-    from viz.signals import PLANT_COLUMNS
+    from telemetry.signals import PLANT_COLUMNS
 
     rows, frames = _Shared.capacities(sc)
     cols = len(PLANT_COLUMNS) + len(_controller_columns(sc, opts))

@@ -23,7 +23,7 @@ import yaml
 
 from emulator.run.outdir import OutputError
 from emulator.run.scenario import Scenario
-from viz.signals import stored_name, units
+from telemetry.signals import stored_name, units
 
 INT_COLUMNS = {
     "k", "speed_raw", "angle_raw", "id_raw", "iq_raw", "cmd_seq", "late", "drive_state", "missed_periods",

@@ -26,7 +26,7 @@ class Node(Protocol):
     role: str  # "plant" or "controller": names its report, its CPU and its status frame
     paced: bool  # True: a TickedNode, False: a ServedNode
     columns: Sequence[str]  # of its telemetry ring (column 0 is k)
-    ring: Any  # its telemetry ring (viz.ring.TelemetryRing), or None
+    ring: Any  # its telemetry ring (telemetry.ring.TelemetryRing), or None
     bus: can.BusABC
     status_frame: FrameSpec  # its heartbeat (PlantStatus, ControllerStatus)
     Ts: float  # control period [s]

@@ -47,7 +47,7 @@ class Rehearsal:
     def __init__(self, build: Callable[[can.BusABC], Node], interface: str) -> None:
         """``build(bus)``: a scratch node of the run's kind on its end of the scratch bus (no ring,
         no fault injection: the scratch ring, made to the node's ``columns``, is handed to it)."""
-        from viz.ring import TelemetryRing
+        from telemetry.ring import TelemetryRing
 
         if interface not in ("virtual", "unixcan"):
             raise ValueError(f"rehearsal: interface must be virtual or unixcan, got {interface!r}")

@@ -86,7 +86,7 @@ def run_node(spec: NodeSpec, build: Build) -> int:
     """The whole life of one node process; returns its exit status (0, 4 host lost, 130 signal)."""
     for s in STOP_SIGNALS:  # SIGTERM also comes from the kernel when the host dies (lifeline.py)
         signal.signal(s, _on_signal)
-    from viz.ring import TelemetryRing
+    from telemetry.ring import TelemetryRing
 
     start = StartTime.attach(spec.start)
     ring = TelemetryRing.attach(spec.ring)

@@ -2,8 +2,8 @@
 
 Four stages, each with a progress bar and a one-line verdict against a stated limit:
 
-1. **machine** — what the kernel and the machine say (emulator/analysis/machine_check.py);
-2. **floor** — a cyclictest-like pinned loop on each CPU (emulator/analysis/floor.py), as the
+1. **machine** — what the kernel and the machine say (emulator/timing/machine_check.py);
+2. **floor** — a cyclictest-like pinned loop on each CPU (emulator/timing/floor.py), as the
    bare ``spin`` (busy-wait throughout at SCHED_OTHER, the project's floor) and in the shape of the
    pair node that runs there: ``plant`` (busy-wait through every period at SCHED_FIFO 80) on the
    plant's CPU, ``controller`` (sleep until ``realtime.controller_poll_us`` before each boundary,
@@ -13,7 +13,7 @@ Four stages, each with a progress bar and a one-line verdict against a stated li
    RT throttling lifted, guest halt-polling) are held for this stage and the pair's, so the floors
    are the machine the pair runs on;
 3. **bus** — a two-process ping-pong on the chosen python-can channel at the loop's rate and at
-   full rate (emulator/analysis/bus_timing.py);
+   full rate (emulator/timing/bus_timing.py);
 4. **pair** (``--pair SCENARIO``) — the real pair for the same time, its late-command and overrun
    rates as ratios to the floors of stage 2.
 
@@ -93,7 +93,7 @@ def _bar(total: int, desc: str, progress: bool) -> Any:
 
 
 def stage_machine(opts: TimingOptions) -> dict[str, Any]:
-    from emulator.analysis.machine_check import as_json, check_machine, verdict
+    from emulator.timing.machine_check import as_json, check_machine, verdict
 
     with _bar(1, "machine", opts.progress) as bar:
         findings = check_machine(sample_s=min(1.0, opts.seconds))
@@ -140,7 +140,7 @@ def _hold_knobs(cpus: list[int]) -> list[Any]:
 
 
 def stage_floor(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
-    from emulator.analysis.floor import run_floor_in_subprocess, start_duty_subprocess
+    from emulator.timing.floor import run_floor_in_subprocess, start_duty_subprocess
 
     rows = []
     with _bar(len(_floor_cases(cpus)), "floor", opts.progress) as bar:
@@ -178,7 +178,7 @@ def _bus_choice(opts: TimingOptions) -> tuple[str, str]:
 
 
 def stage_bus(opts: TimingOptions, cpus: list[int]) -> dict[str, Any]:
-    from emulator.analysis.bus_timing import ping_pong
+    from emulator.timing.bus_timing import ping_pong
 
     interface, channel = _bus_choice(opts)
     pinger, ponger = (cpus[-1], cpus[0]) if len(cpus) > 1 else (None, None)

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from emulator.analysis.floor import (
+from emulator.timing.floor import (
     FloorError,
     busy_loop_floor,
     collect_floor,

@@ -1,4 +1,4 @@
-"""The drive-off share is judged per window as well as over the run (emulator/analysis/verdict.py):
+"""The drive-off share is judged per window as well as over the run (emulator/run/verdict.py):
 a long run whose whole-run share is under the threshold still fails when one stretch of it is far
 beyond, and the verdict names that stretch."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from canbus.frames import NodeState
-from emulator.analysis.verdict import THRESHOLDS, fault_reasons
+from emulator.run.verdict import THRESHOLDS, fault_reasons
 
 TS = 1e-4
 

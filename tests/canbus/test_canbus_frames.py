@@ -127,8 +127,8 @@ def test_states_commands_faults_and_flags_mean_what_the_dbc_says() -> None:
             choices = db.get_message_by_name(frame).get_signal_by_name(signal).choices
             assert {int(v): str(n) for v, n in choices.items()} == {m.value: m.name.lower() for m in kind}
     # and the same words reach the people: the viz legend and the event texts, the docs
+    from telemetry.signals import signal as declared
     from viz.derived import DRIVE_STATES
-    from viz.signals import signal as declared
 
     assert {m.value: m.name.lower() for m in frames.NodeState} == DRIVE_STATES
     assert declared("plant", "drive_state").note == " ".join(f"{m.value} {m.name.lower()}" for m in frames.NodeState)

@@ -16,7 +16,7 @@ from emulator.runtime import realtime
 from emulator.runtime.realtime import EARLY_GUARD_NS, Pacer, monotonic_ns
 from emulator.runtime.ticks import VirtualClock, run_ticks
 from firmware_model.node import ControllerNode
-from viz.signals import PLANT_COLUMNS
+from telemetry.signals import PLANT_COLUMNS
 
 PERIOD = 2_000_000  # [ns]
 SPIN = 1_000_000  # [ns]

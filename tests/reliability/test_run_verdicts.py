@@ -1,4 +1,4 @@
-"""A run's verdict tells the truth (emulator/analysis/verdict.py): a viz killed, a plant stopped, a
+"""A run's verdict tells the truth (emulator/run/verdict.py): a viz killed, a plant stopped, a
 controller hung past the end, injected faults — each run says what happened, in its exit status
 and its files, and its folder stays complete and readable by the ecosystem's own readers."""
 

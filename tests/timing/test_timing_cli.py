@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from emulator.analysis.machine_check import Finding, verdict
+from emulator.timing.machine_check import Finding, verdict
 from tests.conftest import assert_refused, cli
 
 
@@ -87,7 +87,7 @@ def test_the_machine_verdict():
 
 
 def test_rt_throttling_reads_the_kernel():
-    from emulator.analysis.machine_check import rt_throttling
+    from emulator.timing.machine_check import rt_throttling
 
     value = Path("/proc/sys/kernel/sched_rt_runtime_us").read_text().strip()
     f = rt_throttling()

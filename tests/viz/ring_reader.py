@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from viz.ring import TelemetryRing
+from telemetry.ring import TelemetryRing
 
 
 def main() -> int:

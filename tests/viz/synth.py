@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-# Plant ring columns (viz/signals.py declares them all), a subset in another order, then two more.
+# Plant ring columns (telemetry/signals.py declares them all), a subset in another order, then two more.
 INTERFACE_PLANT_COLUMNS = [
     "k", "t", "w", "theta", "i_d", "i_q", "iq_cmd", "u_d", "u_q", "u_mag", "u_limit", "T_L", "T_e",
     "w_meas", "i_d_meas", "i_q_meas", "speed_raw", "angle_raw", "id_raw", "iq_raw", "cmd_seq", "late",
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--close", action="store_true", help="close_writer() at the end")
     a = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-    from viz.ring import TelemetryRing
+    from telemetry.ring import TelemetryRing
 
     ring = TelemetryRing.attach(a.ring)
     f = plant_row if a.kind == "plant" else ctrl_row

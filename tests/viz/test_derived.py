@@ -9,9 +9,9 @@ import synth
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from telemetry.signals import CONTROLLER_SIGNALS, PLANT_SIGNALS, signal
 from viz.derived import BITS_PER_FRAME, BusRates, EventDetector, RowDerived
 from viz.entities import map_columns, ring_role
-from viz.signals import CONTROLLER_SIGNALS, PLANT_SIGNALS, signal
 
 N = 20000
 PLANT_ROWS = synth.expected("plant", N)
@@ -30,7 +30,7 @@ def test_the_real_rings_columns_are_all_declared_once() -> None:
     from emulator.nodes.plant import PlantNode
     from emulator.physics.kernel import PHYS_COLUMNS
     from firmware_model.qformats import TELEMETRY_FIELDS
-    from viz.signals import controller_columns
+    from telemetry.signals import controller_columns
 
     ctrl_cols = controller_columns(TELEMETRY_FIELDS)
     assert [s.name for s in CONTROLLER_SIGNALS] == ctrl_cols
@@ -150,7 +150,7 @@ def test_bus_rates_from_cumulative_counters() -> None:
 def test_the_docs_ring_table_is_the_declarations() -> None:
     from pathlib import Path
 
-    from viz.signals import markdown_table
+    from telemetry.signals import markdown_table
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "interfaces.md").read_text()
     assert markdown_table() in doc

@@ -19,9 +19,9 @@ import synth
 from conftest import no_display_env, popen_py, run_py
 from rerun.chunk import RrdReader
 
+from telemetry.ring import TelemetryRing
 from viz.derived import BusRates
 from viz.entities import map_columns, ring_role
-from viz.ring import TelemetryRing
 from viz.rrd_read import blueprint_count, latest_at, read_labels, read_scalars, read_texts
 
 # Paths the brief names, written independently of viz/entities.py.

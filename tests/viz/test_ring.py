@@ -12,7 +12,7 @@ import pytest
 import synth
 from conftest import popen_py, run_py
 
-from viz.ring import RingError, TelemetryRing
+from telemetry.ring import RingError, TelemetryRing
 
 TRACKER_NOISE = ("resource_tracker", "leaked shared_memory", "Traceback")
 

@@ -18,7 +18,7 @@ import pytest
 import synth
 from conftest import REPO, popen_py
 
-from viz.ring import TelemetryRing
+from telemetry.ring import TelemetryRing
 
 SCRIPT = REPO.parent / "shared" / "tools" / "rerun-screenshot.sh"
 ANSI = re.compile(r"\x1b\[[0-9;]*m")

@@ -196,5 +196,5 @@ def markdown_table() -> str:
     return "\n".join(lines) + "\n"
 
 
-if __name__ == "__main__":  # python -m viz.signals: print the table for docs/interfaces.md
+if __name__ == "__main__":  # python -m telemetry.signals: print the table for docs/interfaces.md
     sys.stdout.write(markdown_table())

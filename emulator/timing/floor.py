@@ -9,7 +9,7 @@ cyclictest, so miss_rate = missed / (ticks + missed) — the same measure as ``s
 :mod:`emulator.analysis.timing_stats`. ``longest_stall_us`` is the longest interval between two
 consecutive clock reads of the loop (the longest time the process did not run).
 
-Run as ``python -m emulator.analysis.floor --seconds 10 [--cpu N] [--json]``; benchmarks use
+Run as ``python -m emulator.timing.floor --seconds 10 [--cpu N] [--json]``; benchmarks use
 :func:`run_floor_in_subprocess` / :func:`start_floor_subprocess` to measure it beside other processes.
 """
 
@@ -207,7 +207,7 @@ def start_floor_subprocess(
     cmd = [
         sys.executable,
         "-m",
-        "emulator.analysis.floor",
+        "emulator.timing.floor",
         "--seconds",
         repr(float(duration_s)),
         "--period-us",
@@ -286,7 +286,7 @@ def duty_loop(cpu: int | None, seconds: float, period_us: float, before_us: floa
 def start_duty_subprocess(cpu: int | None, seconds: float, period_us: float = 100, before_us: float = 8,
                           busy_us: float = 45) -> subprocess.Popen:  # fmt: skip
     """:func:`duty_loop` in its own process (terminate it when done; it ends by itself after ``seconds``)."""
-    cmd = [sys.executable, "-m", "emulator.analysis.floor", "--duty", "--seconds", repr(float(seconds)),
+    cmd = [sys.executable, "-m", "emulator.timing.floor", "--duty", "--seconds", repr(float(seconds)),
            "--period-us", repr(float(period_us)), "--duty-before-us", repr(float(before_us)),
            "--duty-busy-us", repr(float(busy_us))]  # fmt: skip
     if cpu is not None:
@@ -296,7 +296,7 @@ def start_duty_subprocess(cpu: int | None, seconds: float, period_us: float = 10
 
 def main(argv: list[str] | None = None) -> int:
     """CLI: measure the floor and print it (one line, or JSON with --json)."""
-    ap = argparse.ArgumentParser(prog="python -m emulator.analysis.floor", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m emulator.timing.floor", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="measurement length [s] (default 10)")
     ap.add_argument("--cpu", type=int, default=None, help="pin to this CPU (default: unpinned)")
     ap.add_argument("--period-us", type=float, default=100.0, help="period [us] (default 100)")

@@ -11,7 +11,7 @@ bins) and percentiles, and the bus load the traffic would put on a classical CAN
 
 Both ends are pinned (where CPUs are given) and poll the bus without blocking (SCHED_OTHER: a
 SCHED_FIFO poll would be RT-throttled), so the round trip is the transport's and python-can's,
-not a wake-up's. Run the peer as ``python -m emulator.analysis.bus_timing --pong --interface I
+not a wake-up's. Run the peer as ``python -m emulator.timing.bus_timing --pong --interface I
 --channel C``.
 """
 
@@ -82,7 +82,7 @@ def pong_main(interface: str, channel: str, cpu: int | None) -> int:
 
 
 def _start_peer(interface: str, channel: str, cpu: int | None) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "emulator.analysis.bus_timing", "--pong", "--interface", interface,
+    cmd = [sys.executable, "-m", "emulator.timing.bus_timing", "--pong", "--interface", interface,
            "--channel", channel] + (["--cpu", str(cpu)] if cpu is not None else [])  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=die_with_parent())  # a killed caller takes it along  # fmt: skip
@@ -231,7 +231,7 @@ def _flood(bus: can.BusABC, seconds: float) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m emulator.analysis.bus_timing", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m emulator.timing.bus_timing", description=__doc__.splitlines()[0])
     ap.add_argument("--pong", action="store_true")
     ap.add_argument("--interface", required=True)
     ap.add_argument("--channel", required=True)
