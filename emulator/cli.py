@@ -66,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--bus-log", default="blf", metavar="FORMATS",
                    help="traffic log formats, comma-separated: blf (default), asc, log (candump -l)")  # fmt: skip
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--verbose", action="store_true", help="print every counter of the run, not only the faults the verdict names")
     r.add_argument("--wait", action="store_true",
                    help="if another real-time run holds this run's CPUs, wait for it to end (default: refuse)")  # fmt: skip
     r.add_argument("--fail-on-faults", choices=("auto", "always", "never"), default="auto",
@@ -289,12 +290,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     except BadInput as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
         return 2
-    print(out.summary.get("console", ""))
+    console = out.summary.get("console_verbose" if args.verbose else "console", "")
+    if console:
+        print(console)
+    else:  # nothing was recorded (the run failed before its first tick)
+        print(f"status: {out.message}")
     print(f"run folder: {out.run_dir}")
+    if (out.run_dir / "recording.rrd").exists():
+        print(f"view: pmsm-hil view {out.run_dir}")
     if out.status:
         print(f"pmsm-hil: {out.message}", file=sys.stderr)
-    else:
-        print(f"status: {out.message}")
     return out.status
 
 

@@ -345,58 +345,92 @@ def format_summary_md(
 
 
 def format_console_summary(
-    scenario_name: str, controller: str, metrics: dict, timing: dict[str, dict], faults: dict, extra: dict
+    scenario_name: str, controller: str, metrics: dict, timing: dict[str, dict], faults: dict, extra: dict,
+    *, verbose: bool = False,
 ) -> str:
-    """End-of-run print, at most ~40 lines."""
+    """End-of-run print: the verdict first, then the indices beside their bounds, timing beside
+    the floor, the faults the verdict names (``verbose``: every counter) and the bus; about 10
+    lines on a clean run."""
     extra = extra or {}
-    lines = [f"== {scenario_name} / {controller}" + (f"  ({extra['run_id']})" if "run_id" in extra else "")]
-    if metrics and "error" in metrics:
-        lines.append(f"  metrics not computed: {metrics['error']}")
-    elif metrics:
-        tr, fr, cur = metrics.get("tracking", {}), metrics.get("full_run", {}), metrics.get("current", {})
-        idx = []
-        for label, key in _INDEX_ROWS:
-            q = tr.get(f"{key}_rpm")
-            if q:
-                idx.append(f"{label} {_g(q['value'], 3)} ({_g(q.get('ratio'), 3)}× bound)")
-        lines.append("  " + " | ".join(idx) + "   [r/min units]")
-        rt, stl = tr.get("rise_time", {}), tr.get("settling_time", {})
-        lines.append(
-            f"  rise {_ms(rt)} (bound {_ms(rt, 'bound')}) | settling 2 % {_ms(stl)} "
-            f"(bound {_ms(stl, 'bound')}) | overshoot {_g(_v(tr.get('overshoot')), 3)} % | "
-            f"ss error {_g(_v(fr.get('steady_state_error_rpm')), 3)} r/min"
-        )
-        lines.append(
-            f"  |iq*| peak {_g(_v(cur.get('iq_peak')), 3)} A, RMS {_g(_v(cur.get('iq_rms')), 3)} A, "
-            f"TV {_g(_v(cur.get('iq_total_variation')), 4)} A "
-            f"({_g(_v(cur.get('iq_total_variation_rate')), 3)} A/s)"
-        )
-        for row in _load_rows(metrics)[:4]:
-            lines.append(f"  load step at {row[0]} {row[1]}: dip {row[2]} at {row[3]}, recovery {row[4]}")
-    fr_rate = _floor_rate(extra)
-    for row in _timing_rows(timing or {}, extra)[:6]:
+    verdict = (faults or {}).get("status") or {}
+    status = str(extra.get("status", ""))
+    if verdict.get("status") and not status.startswith("failed: not written"):
+        status = verdict["status"]  # its reasons follow on the faults line
+    lines = [f"status: {status}"] if status else []
+    head = f"{scenario_name} / {controller}"
+    if "ticks" in extra:
+        head += f" · {extra['ticks']} ticks" + (" in lockstep" if extra.get("lockstep") else " in real time")
+    lines.append(head + (f"  ({extra['run_id']})" if "run_id" in extra else ""))
+    lines += _console_indices(metrics, verbose)
+    lines += _console_timing(timing, extra, verbose)
+    named = list(verdict.get("reasons") or [])
+    if verbose:
+        fl = [x for x in _flat({k: v for k, v in (faults or {}).items() if k != "status"})]
+        lines += [f"  faults: {x}" for x in fl] or ["  faults: none"]
+    else:
+        lines.append("  faults: " + ("; ".join(named) + " (every counter: summary.md, --verbose)" if named else "none"))
+    bus = _bus(extra)
+    if bus:
+        flat = _flat(bus)
+        lines += [f"  bus: {x}" for x in (flat if verbose else _console_bus(bus))]
+    if "run_dir" in extra:
+        lines.append(f"  -> {extra['run_dir']}")
+    return "\n".join(lines)
+
+
+def _console_indices(metrics: dict, verbose: bool) -> list[str]:
+    if not metrics:
+        return []
+    if "error" in metrics:
+        return [f"  metrics not computed: {metrics['error']}"]
+    tr, fr, cur = metrics.get("tracking", {}), metrics.get("full_run", {}), metrics.get("current", {})
+    idx = []
+    for label, key in _INDEX_ROWS:
+        q = tr.get(f"{key}_rpm")
+        if q:
+            idx.append(f"{label} {_g(q['value'], 3)} ({_g(q.get('ratio'), 3)}× bound)")
+    rt, stl = tr.get("rise_time", {}), tr.get("settling_time", {})
+    out = [
+        "  " + " | ".join(idx) + "   [r/min units]",
+        f"  rise {_ms(rt)} (bound {_ms(rt, 'bound')}) | settling 2 % {_ms(stl)} (bound {_ms(stl, 'bound')}) | "
+        f"overshoot {_g(_v(tr.get('overshoot')), 3)} % | ss error {_g(_v(fr.get('steady_state_error_rpm')), 3)} r/min",
+        f"  |iq*| peak {_g(_v(cur.get('iq_peak')), 3)} A, RMS {_g(_v(cur.get('iq_rms')), 3)} A, "
+        f"TV {_g(_v(cur.get('iq_total_variation')), 4)} A ({_g(_v(cur.get('iq_total_variation_rate')), 3)} A/s)",
+    ]
+    rows = _load_rows(metrics)
+    for row in rows if verbose else rows[:2]:
+        out.append(f"  load step at {row[0]} {row[1]}: dip {row[2]} at {row[3]}, recovery {row[4]}")
+    if not verbose and len(rows) > 2:
+        out.append(f"  … {len(rows) - 2} more load steps in summary.md")
+    return out
+
+
+def _console_timing(timing: dict, extra: dict, verbose: bool) -> list[str]:
+    out = []
+    rows = _timing_rows(timing or {}, extra)
+    for row in rows:
         name = row[0]
         if name.startswith("floor"):
             fl = extra["floor"]
-            lines.append(
-                f"  floor (bare loop): {fl.get('missed_periods')} of {fl.get('periods')} periods "
-                f"lost ({_pct(fl.get('miss_rate'))}), lateness p50/p99/p99.9/max {row[2]} µs"
-            )
-            continue
-        lines.append(f"  {name}: lateness {row[2]} µs, exec {row[3]} µs")
-        lines.append(
-            f"      overruns {row[4]} = {row[5]} floor, skipped {row[6]}, late cmds {row[7]}, "
-            f"longest miss run {row[8]} [{row[9]}]"
-        )
-    if timing and fr_rate is None:
-        lines.append("  (no floor measured: timing not judged)")
-    fl = _flat(faults) if faults else []
-    lines += [f"  faults: {x}" for x in fl[:6]] or ["  faults: none"]
-    if len(fl) > 6:
-        lines.append(f"  … {len(fl) - 6} more fault lines in summary.md")
-    bus = _bus(extra)
-    if bus:
-        lines += [f"  bus: {x}" for x in _flat(bus)[:3]]
-    if "run_dir" in extra:
-        lines.append(f"  -> {extra['run_dir']}")
-    return "\n".join(lines[:40])
+            out.append(f"  floor (bare loop): {fl.get('missed_periods')} of {fl.get('periods')} periods "
+                       f"lost ({_pct(fl.get('miss_rate'))}), lateness p50/p99/p99.9/max {row[2]} µs")  # fmt: skip
+        elif verbose:
+            out.append(f"  {name}: lateness {row[2]} µs, exec {row[3]} µs")
+            out.append(f"      overruns {row[4]} = {row[5]} floor, skipped {row[6]}, late cmds {row[7]}, "
+                       f"longest miss run {row[8]} [{row[9]}]")  # fmt: skip
+        else:
+            beside = f" = {row[5]} floor" if _floor_rate(extra) is not None else ""
+            out.append(f"  {name}: overruns {row[4]}{beside}, skipped {row[6]}, late cmds {row[7]}; "
+                       f"lateness p99 {row[2].split(' / ')[1]} µs")  # fmt: skip
+    if timing and _floor_rate(extra) is None:
+        out.append("  (no floor measured: timing not judged)" if verbose else
+                   "  (a run measures no floor: `pmsm-hil timing --pair SCENARIO` sets the pair beside one)")  # fmt: skip
+    return out
+
+
+def _console_bus(bus: dict) -> list[str]:
+    """One line: the bus used and its frame rate (a load beyond the bus's is a warning of its own)."""
+    choice, load = bus.get("choice") or {}, bus.get("load") or {}
+    where = f"{choice.get('interface', '?')}/{choice.get('channel', '?')}" if choice else "?"
+    rate = load.get("frames_per_s")
+    return [where + (f", {_g(rate, 5)} frames/s" if rate is not None else "")]

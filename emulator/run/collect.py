@@ -87,8 +87,10 @@ def collect_run(
     args = (sc.name, sc.controller.name, _clean(metrics), _clean(_timing_only(timing)), _clean(faults), _clean(extra))
     with artifact(run_dir / "summary.md", problems):
         (run_dir / "summary.md").write_text(format_summary_md(*args), encoding="utf-8")
-    console = format_console_summary(*args) + _console_notes(sc, reports, bus)
-    return {"console": console, "metrics": metrics, "timing": timing, "faults": faults, "bus": bus,
+    notes = _console_notes(sc, reports, bus)
+    console = format_console_summary(*args) + notes
+    verbose = format_console_summary(*args, verbose=True) + notes
+    return {"console": console, "console_verbose": verbose, "metrics": metrics, "timing": timing, "faults": faults, "bus": bus,
             "not_written": problems, "verdict": verdict}  # fmt: skip
 
 
