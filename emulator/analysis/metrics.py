@@ -329,6 +329,32 @@ def find_step(t: np.ndarray, w_ref: np.ndarray, w: np.ndarray, loads: list[tuple
     return StepWindow(step_time, i_step, w_start, float(w_ref[i_last]), t_end, i_last, mask)
 
 
+def held(x: Sequence[float] | np.ndarray, first: float = 0.0) -> np.ndarray:
+    """``x`` with each NaN replaced by the value before it (``first`` before any): a record's
+    reference and command over the ticks the controller did not answer, as the plant held its
+    last command. The one NaN policy of every index computed from a record."""
+    x = np.asarray(x, dtype=float).copy()
+    if not len(x):
+        return x
+    if np.isnan(x[0]):
+        x[0] = first
+    bad = np.isnan(x)
+    if bad.any():
+        idx = np.where(~bad, np.arange(len(x)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        x = x[idx]
+    return x
+
+
+def record_metrics(sig: dict[str, np.ndarray], *, load_steps: Sequence[tuple[float, float]], motor: dict,
+                   i_max: float, drive: dict) -> dict[str, Any]:  # fmt: skip
+    """:func:`compute_metrics` of a run's record (``t``, ``w``, ``w_ref`` [rad/s], ``iq_ref``
+    [A]), its reference and command :func:`held` over unanswered ticks: what `pmsm-hil run`
+    writes to metrics.json and the benchmark's rows are made of, so the two always agree."""
+    return compute_metrics(sig["t"], held(sig["w_ref"]), sig["w"], held(sig["iq_ref"]), load_steps=load_steps,
+                           motor=motor, i_max=i_max, drive=drive)  # fmt: skip
+
+
 def compute_metrics(
     t: Sequence[float] | np.ndarray,
     w_ref: Sequence[float] | np.ndarray,

@@ -424,7 +424,7 @@ def _console_timing(timing: dict, extra: dict, verbose: bool) -> list[str]:
                        f"lateness p99 {row[2].split(' / ')[1]} µs")  # fmt: skip
     if timing and _floor_rate(extra) is None:
         out.append("  (no floor measured: timing not judged)" if verbose else
-                   "  (a run measures no floor: `pmsm-hil timing --pair SCENARIO` sets the pair beside one)")  # fmt: skip
+                   "  (no floor measured in a run: `pmsm-hil timing --pair SCENARIO` sets the pair beside one)")  # fmt: skip
     return out
 
 

@@ -96,15 +96,13 @@ def collect_run(
 
 def _metrics(sig: dict[str, np.ndarray], sc: Scenario, n: int) -> dict[str, Any]:
     """metrics.json: the benchmark indices of the run and their physical bounds."""
-    from emulator.analysis.metrics import compute_metrics
+    from emulator.analysis.metrics import record_metrics
 
     if n < 3:
         return {"error": f"only {n} ticks recorded"}
     try:
-        return compute_metrics(
-            sig["t"], _hold(sig["w_ref"], 0.0), sig["w"], _hold(sig["iq_ref"], 0.0), load_steps=load_steps(sc),
-            motor=sc.motor.model_dump(), i_max=sc.drive.i_max,
-        )  # fmt: skip
+        return record_metrics(sig, load_steps=load_steps(sc), motor=sc.motor.model_dump(), i_max=sc.drive.i_max,
+                              drive=sc.drive.model_dump())  # fmt: skip
     except ValueError as exc:
         return {"error": str(exc)}
 
@@ -241,21 +239,6 @@ def _with_feedback_frames(logged: np.ndarray, sig: dict[str, np.ndarray], Ts: fl
 
 def _timing_only(timing: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in timing.items() if k in ("plant", "controller")}
-
-
-def _hold(x: np.ndarray, first: float) -> np.ndarray:
-    """Fill NaN with the previous value (a held command/reference), ``first`` before any."""
-    x = np.asarray(x, dtype=float).copy()
-    if not len(x):
-        return x
-    if np.isnan(x[0]):
-        x[0] = first
-    bad = np.isnan(x)
-    if bad.any():
-        idx = np.where(~bad, np.arange(len(x)), 0)
-        np.maximum.accumulate(idx, out=idx)
-        x = x[idx]
-    return x
 
 
 def _to_traffic(frames: np.ndarray) -> np.ndarray:

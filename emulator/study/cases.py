@@ -81,8 +81,8 @@ def effort_metrics(t: np.ndarray, iq: np.ndarray, i_max: float, load_times: list
     """Control effort and chattering of iq* [A]: peak, RMS, total variation, the share of samples
     and the time at the ±Imax limit, the steady-state ripple (peak-to-peak in the last 50 ms
     before each load step and of the run; the largest) and the steady-state total variation per
-    second [A/s] (over the same windows)."""
-    iq = np.nan_to_num(np.asarray(iq, dtype=np.float64))
+    second [A/s] (over the same windows). ``iq`` has no NaN (:func:`~emulator.analysis.metrics.held`)."""
+    iq = np.asarray(iq, dtype=np.float64)  # already held over unanswered ticks (metrics.held)
     at_limit = np.abs(iq) >= i_max * (1.0 - 1e-9)
     ripple = tv_steady = steady_s = 0.0
     for sel in steady_windows(t, load_times):
@@ -177,15 +177,15 @@ def run_case(case: Case) -> CaseResult:
 
 def reduce_run(case: Case, sc: Any, sig: dict[str, np.ndarray], timing: dict | None = None) -> CaseResult:
     from emulator.analysis.chatter import chatter_metrics
-    from emulator.analysis.metrics import compute_metrics
+    from emulator.analysis.metrics import held, record_metrics
     from emulator.run.adapt import load_steps
 
     t = sig["t"]
-    wref = np.nan_to_num(sig["w_ref"])
-    iq = np.nan_to_num(sig["iq_ref"])
+    wref = held(sig["w_ref"])  # the run's own policy: unanswered ticks hold the last reference and command
+    iq = held(sig["iq_ref"])
     loads = load_steps(sc)
-    m = compute_metrics(t, wref, sig["w"], iq, load_steps=loads, motor=sc.motor.model_dump(), i_max=sc.drive.i_max,
-                        drive=sc.drive.model_dump())  # fmt: skip
+    m = record_metrics(sig, load_steps=loads, motor=sc.motor.model_dump(), i_max=sc.drive.i_max,
+                       drive=sc.drive.model_dump())  # fmt: skip
     e = wref - sig["w"]
     eff = effort_metrics(t, iq, sc.drive.i_max, [lt for lt, _ in loads])
     row = flatten(m, eff, t, e)

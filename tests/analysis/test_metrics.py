@@ -246,3 +246,44 @@ def test_bad_input_one_line(kwargs, msg):
     with pytest.raises(MetricsError, match=msg) as ei:
         compute_metrics(args.pop("t"), args.pop("w_ref"), args.pop("w"), args.pop("iq_ref"), **args)
     assert "\n" not in str(ei.value)
+
+
+def test_held_is_a_forward_fill_as_arrow_computes_it():
+    """metrics.held against pyarrow's own fill_null_forward (NaN read as null), the first value 0."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    from emulator.analysis.metrics import held
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=500)
+    x[rng.random(500) < 0.3] = np.nan
+    x[:4] = np.nan  # unanswered from the start: 0 until the first answer
+    want = pc.fill_null_forward(pa.array(x, from_pandas=True)).to_numpy(zero_copy_only=False)
+    want = np.where(np.isnan(want), 0.0, want)
+    assert np.array_equal(held(x), want)
+    assert held(np.array([])).size == 0
+
+
+def test_a_run_and_the_benchmark_judge_one_record_alike():
+    """A lockstep record with stretches the controller did not answer (its columns NaN, as in a
+    real-time run): the run's metrics.json figures and the benchmark's row agree index for index."""
+    from emulator.analysis.metrics import record_metrics
+    from emulator.run.adapt import load_steps
+    from emulator.run.lockstep import lockstep_signals
+    from emulator.run.scenario import load_scenario
+    from emulator.study.cases import Case, reduce_run
+
+    sc = load_scenario("paper_dist", {"duration": 0.7})
+    sig = {k: np.asarray(v, dtype=float).copy() for k, v in lockstep_signals(sc, interface="loopback").items()}
+    for a, b in ((3, 9), (2005, 2040), (6000, 6003)):
+        sig["w_ref"][a:b] = np.nan
+        sig["iq_ref"][a:b] = np.nan
+    m = record_metrics(sig, load_steps=load_steps(sc), motor=sc.motor.model_dump(), i_max=sc.drive.i_max,
+                       drive=sc.drive.model_dump())  # fmt: skip
+    row = reduce_run(Case(sc.controller.name, "tuned", "tuned", "paper_dist"), sc, sig).metrics
+    for idx in ("ISE", "IAE", "ITSE", "ITAE"):
+        assert row[f"tracking.{idx}_rpm"] == m["tracking"][f"{idx}_rpm"]["value"]
+    assert row["overshoot_pct"] == m["tracking"]["overshoot"]["value"]
+    assert row["load_step1.dip_rpm"] == m["load_steps"][0]["dip_rpm"]["value"]
+    assert np.isfinite(row["iq_rms_A"]) and row["iq_rms_A"] > 0

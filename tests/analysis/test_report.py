@@ -108,19 +108,28 @@ def test_summary_md_shows_indices_bounds_timing_and_floor(run):
 
 
 def test_console_summary_fits_and_agrees(run):
+    """The verdict first, the indices beside their bounds, timing beside the floor, the faults the
+    verdict names on one line; every counter only with ``verbose``."""
     metrics, timing, faults, extra = run
+    why = "drive safe or gated off 3.5 % of the run (1 watchdog trip)"
+    faults = {**faults, "status": {"status": "completed-with-faults", "reasons": [why]}}
+    extra = {**extra, "status": f"completed-with-faults: {why}"}
     text = format_console_summary("step700", "conventional", metrics, timing, faults, extra)
     lines = text.splitlines()
-    assert len(lines) <= 40
-    assert lines[0].startswith("== step700 / conventional")
+    assert len(lines) <= 15
+    assert lines[0] == "status: completed-with-faults"
+    assert lines[1].startswith("step700 / conventional")
     assert f"{metrics['tracking']['ISE_rpm']['ratio']:.3g}× bound" in text
     assert f"{(3 / 3800) / 0.005:.3g}× floor" in text
     assert "500 of 100000 periods lost (0.5 %)" in text
+    assert f"  faults: {why} (every counter: summary.md, --verbose)" in lines
+    assert "watchdog_trips" not in text and "feedback_timeouts" not in text
     assert lines[-1] == "  -> runs/20250101-000000-step-conventional"
-    # many processes and fault lines still fit in 40 lines
-    many = {f"p{i}": timing["plant"] for i in range(10)}
-    big_faults = {f"node{i}": {"a": i, "events": list(range(30))} for i in range(20)}
-    assert len(format_console_summary("s", "c", metrics, many, big_faults, extra).splitlines()) <= 40
+    verbose = format_console_summary("step700", "conventional", metrics, timing, faults, extra, verbose=True)
+    assert "watchdog_trips 1" in verbose and "feedback_timeouts 0" in verbose
+    # however many fault counters the nodes report, the compact summary keeps its one faults line
+    big_faults = {**{f"node{i}": {"a": i, "events": list(range(30))} for i in range(20)}, "status": faults["status"]}
+    assert len(format_console_summary("s", "c", metrics, timing, big_faults, extra).splitlines()) == len(lines)
 
 
 def test_json_round_trip_and_missing_parts(run):

@@ -75,7 +75,7 @@ def test_run_control_start_enable_stop_over_the_bus(tmp_path):
                                "--channel", f"rc-{uuid.uuid4().hex[:6]}",
                                "--set", "faults.controller_stall={at_s: 0.3, duration_ms: 5}", "--fail-on-faults", "never")  # fmt: skip
     assert rc == 0, out
-    assert "status: completed-with-faults: drive safe or gated off" in out
+    assert out.startswith("status: completed-with-faults\n") and "\n  faults: drive safe or gated off" in out
     db = cantools.database.load_file(str(REPO / "canbus" / "pmsm_hil.dbc"))
     commands = []
     with can.LogReader(str(run_dir / "bus.blf")) as reader:
