@@ -28,8 +28,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-from emulator.run.outdir import EXIT_OUTPUT, OutputError, OutputGuard, claim_out_dir
+from emulator.run.outdir import OutputError, OutputGuard, claim_out_dir
 from emulator.run.scenario import ScenarioError, load_scenario, shipped_scenarios
+from emulator.runtime.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT
 from firmware_model.params import CONTROLLER_NAMES
 
 CONTROLLERS = CONTROLLER_NAMES
@@ -289,7 +290,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out = run(sc, opts)
     except BadInput as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     console = out.summary.get("console_verbose" if args.verbose else "console", "")
     if console:
         print(console)
@@ -458,7 +459,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"pmsm-hil: interrupted; the study is kept in {opts.storage or out / 'study.db'}: "
               "the same command resumes it", file=sys.stderr)  # fmt: skip
-        return 130
+        return EXIT_INTERRUPTED
     print(f"best cost {res.best.cost:.4g} (trial {res.best_trial} of {res.trials}, {res.pruned} pruned) "
           f"beside the start's {res.start.cost:.4g} and the paper's {res.paper.cost:.4g}")  # fmt: skip
     print(f"gains: {out / 'gains.yaml'} (and report.md, study.json, the figures; on {res.where})")
@@ -573,13 +574,13 @@ def main(argv: list[str] | None = None) -> int:
         return handlers[args.cmd](args)
     except ScenarioError as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except OutputError as exc:
         print(f"pmsm-hil: {exc}", file=sys.stderr)
         return EXIT_OUTPUT
     except KeyboardInterrupt:
         print("pmsm-hil: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     finally:
         for s, h in previous.items():
             signal.signal(s, h)

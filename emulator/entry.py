@@ -12,7 +12,7 @@ import _signal  # the C module: ``signal`` would first load enum, a few millisec
 import os
 import sys
 
-EXIT_INTERRUPTED = 130  # emulator.run.verdict.EXIT_INTERRUPTED (not imported: this module loads first)
+EXIT_INTERRUPTED = 130  # emulator.runtime.exit_status.EXIT_INTERRUPTED (not imported: this module loads first)
 
 
 def _before_loaded(_signum: int, _frame: object) -> None:

@@ -609,7 +609,7 @@ def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, sha
         rc_p = procs["plant"].poll()
         rc_c = procs["controller"].poll()
         if rc_p is not None:
-            if rc_p not in (0, 130) and not intr.hit:
+            if rc_p not in (EXIT_COMPLETED, EXIT_INTERRUPTED) and not intr.hit:  # its own statuses (runner.NODE_EXIT)
                 status, message = EXIT_FAILED, f"plant process died (status {rc_p}) at tick {k}"
             break
         if k >= sc.n_ticks:  # its last tick is in its ring (its STOPPED heartbeat may be lost, or forged)

@@ -18,7 +18,7 @@ import shutil
 from pathlib import Path
 from types import TracebackType
 
-from emulator.run.verdict import EXIT_OUTPUT
+from emulator.runtime.exit_status import EXIT_OUTPUT
 
 __all__ = ["EXIT_OUTPUT", "OutputError", "OutputGuard", "claim_out_dir"]
 

@@ -30,8 +30,15 @@ import numpy as np
 from canbus.e2e import SEQ_CONFIRM
 from canbus.faults import injected_count
 from canbus.frames import NodeState
+from emulator.runtime.exit_status import (  # noqa: F401  (the run's statuses, re-exported here)
+    EXIT_BAD_INPUT,
+    EXIT_COMPLETED,
+    EXIT_FAILED,
+    EXIT_FAULTS,
+    EXIT_INTERRUPTED,
+    EXIT_OUTPUT,
+)
 
-EXIT_COMPLETED, EXIT_FAULTS, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 FAIL_POLICIES = ("auto", "always", "never")  # auto: beyond-threshold faults fail real-time runs only
 
 THRESHOLDS: dict[str, float] = {

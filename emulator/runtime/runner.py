@@ -35,6 +35,7 @@ import can
 from canbus.auth import CommandGuard, RunControlGuard, StatusGuard, sign
 from canbus.bus import open_bus, refresh_peers
 from canbus.frames import RUN_CONTROL, NodeState, RunCommand
+from emulator.runtime.exit_status import EXIT_COMPLETED, EXIT_HOST_LOST, EXIT_INTERRUPTED
 from emulator.runtime.lifeline import STOP_SIGNALS
 from emulator.runtime.node import Node, period_ns
 from emulator.runtime.realtime import NODE_FIFO_PRIORITY, configure_process, monotonic_ns
@@ -45,7 +46,8 @@ from emulator.runtime.ticks import PacedClock, run_ticks
 
 FEEDBACK_TIMEOUT_MIN_S = 0.002  # a served node goes safe after max(10 periods, this) without a sample
 STOP_WAIT_S = 2.0  # a paced node that has finished waits this long for the host's Stop
-EXIT = {"completed": 0, "stopped": 0, "interrupted": 130, "host lost": 4}
+NODE_EXIT = {"completed": EXIT_COMPLETED, "stopped": EXIT_COMPLETED, "interrupted": EXIT_INTERRUPTED,
+             "host lost": EXIT_HOST_LOST}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ def signalled() -> bool:
 
 
 def run_node(spec: NodeSpec, build: Build) -> int:
-    """The whole life of one node process; returns its exit status (0, 4 host lost, 130 signal)."""
+    """The whole life of one node process; returns its exit status (:data:`NODE_EXIT`)."""
     for s in STOP_SIGNALS:  # SIGTERM also comes from the kernel when the host dies (lifeline.py)
         signal.signal(s, _on_signal)
     from telemetry.ring import TelemetryRing
@@ -136,7 +138,7 @@ def run_node(spec: NodeSpec, build: Build) -> int:
             json.dump(report, f)
         bus.shutdown()
         close_rehearsal(scratch, spec.role)
-    return EXIT.get(report["reason"], 130)
+    return NODE_EXIT.get(report["reason"], EXIT_INTERRUPTED)
 
 
 def _run(node: Node, spec: NodeSpec, t0: int) -> str:
