@@ -69,11 +69,6 @@ def frame_tag(key: bytes, frame_id: int, body: bytes | bytearray) -> bytes:
     return h.digest()
 
 
-def frame_mac(key: bytes, frame_id: int, body: bytes | bytearray) -> int:
-    """:func:`frame_tag` as the ``Mac`` signal's value (little-endian)."""
-    return int.from_bytes(frame_tag(key, frame_id, body), "little")
-
-
 def sign(data: bytearray, key: bytes | None, frame_id: int) -> None:
     """Write the Mac of an already packed frame into its bytes 4..7 (0 without a key)."""
     data[MAC_OFFSET : MAC_OFFSET + 4] = frame_tag(key, frame_id, data) if key else b"\0\0\0\0"
@@ -92,12 +87,6 @@ def pack_command(data: bytearray, key: bytes | None, k: int, iqref_q16: int) -> 
     frames.CURRENT_COMMAND.struct.pack_into(data, 0, k & frames.SEQ_MASK, iqref_q16 & 0xFFFF, iqref_q16 >> 16, 0, 0)
     if key:
         data[COMMAND_MAC_OFFSET:] = command_tag(key, k, data)
-
-
-def unpack_command(data: bytes | bytearray) -> tuple[int, int]:
-    """(Seq, IqRef raw) of a CurrentCommand's bytes."""
-    seq, lo, hi, _, _ = frames.CURRENT_COMMAND.struct.unpack_from(data)
-    return seq, hi << 16 | lo
 
 
 class CommandGuard:

@@ -222,11 +222,11 @@ def lockstep_signals(
 ) -> dict[str, np.ndarray]:
     """Run the scenario in lockstep in memory; the signals as signals.parquet holds them."""
     from emulator.run.runfolder import merge_signals
-    from firmware_model.node import build_controller
+    from firmware_model.qformats import TELEMETRY_FIELDS  # every law's, one constant
     from telemetry.signals import PLANT_COLUMNS, controller_columns
 
     pr = RowCollector(PLANT_COLUMNS, sc.n_ticks)
-    cr = RowCollector(controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS), sc.n_ticks)
+    cr = RowCollector(controller_columns(TELEMETRY_FIELDS), sc.n_ticks)
     run_lockstep(sc, plant_ring=pr, ctrl_ring=cr, replay=replay, interface=interface)
     return merge_signals(pr.columns, pr.array(), cr.columns, cr.array())
 

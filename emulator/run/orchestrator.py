@@ -178,12 +178,12 @@ class _Shared:
 
 
 def _controller_columns(sc: Scenario, opts: RunOptions) -> list[str]:
-    from firmware_model.node import build_controller
+    from firmware_model.qformats import TELEMETRY_FIELDS  # every law's, one constant
     from telemetry.signals import controller_columns
 
     if opts.controller == "scripted" and not opts.lockstep:
         return controller_columns()
-    return controller_columns(build_controller(adapt.controller_node_config(sc)).TELEMETRY_FIELDS)
+    return controller_columns(TELEMETRY_FIELDS)
 
 
 SHM_SHARE = 0.8  # of the memory available (and of /dev/shm's free space) a run's shared memory may take

@@ -87,7 +87,10 @@ def test_run_control_start_enable_stop_over_the_bus(tmp_path):
     faults = json.loads((run_dir / "faults.json").read_text())
     sent = [c["command"] for c in faults["host"]["run_control_sent"]]
     assert sent[0] == "start" and "enable" in sent and "stop" in sent
-    assert faults["plant"]["rx_run_control"] >= sent.count("enable")  # each Enable reached the plant in the run
+    # every Enable the host sent reached the plant (bus.blf is what it received); one sent in the
+    # run's last tick arrives after it, so the plant's in-run count may miss that one
+    assert commands.count("enable") == sent.count("enable")
+    assert 1 <= faults["plant"]["rx_run_control"] <= sent.count("enable")
     state = pq.read_table(run_dir / "signals.parquet", columns=["drive_state"]).to_pydict()["drive_state"]
     stall = 3000  # the stall's tick: the trip follows it, the re-enable follows the trip
     tripped = next(k for k in range(stall, len(state)) if state[k] in (3, 4))

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import can
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -85,7 +86,9 @@ def test_a_controller_stalled_past_the_end_is_stopped_counted_and_fails_the_run(
     assert any(r.startswith("drive safe or gated off") for r in v["failing"]), v
     assert any("did not stop at the host's Stop (terminated" in r for r in v["failing"]), v
     faults = json.loads((run_dir / "faults.json").read_text())
-    assert faults["controller"]["samples"] > 900  # its counters survived (0.1 s answered before the hang)
+    # its counters survived: the report counts every sample its ring recorded before the hang
+    answered = pq.read_table(run_dir / "signals.parquet", columns=["ctrl_processed"]).to_pydict()["ctrl_processed"]
+    assert faults["controller"]["samples"] == int(np.sum(np.asarray(answered, dtype=float) > 0)) > 0  # NaN: not answered
     _readable(run_dir, 5000)
 
 
