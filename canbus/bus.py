@@ -175,15 +175,25 @@ def _advice(choice: BusChoice, exc: BaseException) -> str:
     return f"check the {choice.interface} settings; python-can interfaces: {allowed}"
 
 
+def realtime_options(interface: str) -> dict[str, Any]:
+    """can.Bus options of a real-time node's bus on ``interface``: its sends never wait for a slow
+    peer (unixcan waits up to its ``send_wait`` otherwise; the others never wait without a timeout)."""
+    return {"send_wait": 0.0} if interface == "unixcan" else {}
+
+
 def open_bus(
     interface: str | None = None,
     channel: str | None = None,
     *,
     scenario_bus: dict | None = None,
     receive_own_messages: bool = False,
+    realtime: bool = False,
     **kwargs: Any,
 ) -> can.BusABC:
     """Open the bus chosen by :func:`resolve_bus`; raise :class:`BusOpenError` (one line) on failure.
+
+    ``realtime``: the bus of a node of the pair, whose sends must never wait for a slow peer
+    (:func:`realtime_options`).
 
     Extra keyword arguments go to ``can.Bus`` (e.g. ``fd=True``).  Scenario keys other than
     interface/channel are passed too when the interface came from the CLI or the scenario.
@@ -191,7 +201,7 @@ def open_bus(
     global _last_choice
     choice = resolve_bus(interface, channel, scenario_bus=scenario_bus)
     _last_choice = choice
-    extra = dict(kwargs)
+    extra = {**(realtime_options(choice.interface) if realtime else {}), **kwargs}
     if scenario_bus and choice.interface_source in ("CLI", "scenario"):
         for k, v in scenario_bus.items():
             if k not in ("interface", "channel") and k not in extra:

@@ -11,10 +11,13 @@ folder ``<root>/<channel>/<pid>-<n>.sock`` (root: this user's private folder, 07
 accept it (peers.py). Each datagram is exactly SocketCAN's ``struct can_frame`` or
 ``struct canfd_frame`` (wire.py).
 
-Sending never blocks and never raises for a missing or slow peer: ``EAGAIN`` (the receiver's queue
-is full — ``net.unix.max_dgram_qlen`` is 10 here), ``ECONNREFUSED`` (the peer died) and any other
-``OSError`` of a copy are counted in :attr:`UnixCanBus.tx_dropped` (one count per undelivered
-copy) and by name in :attr:`UnixCanBus.tx_errors`, like frames lost on a real bus. Peers are
+Sending never raises for a missing or slow peer. A receiver's queue holds only
+``net.unix.max_dgram_qlen`` datagrams (10 here): a send waits, at most ``send_wait`` s in all
+(0.1 s; the pair's real-time nodes pass 0 and never wait), for a peer whose queue is full, and a
+peer that lets that wait run out is not waited for again until it takes a frame. What is still
+undelivered — ``EAGAIN``, ``ECONNREFUSED`` (the peer died), any other ``OSError`` of a copy — is
+counted in :attr:`UnixCanBus.tx_dropped` (one count per undelivered copy) and by name in
+:attr:`UnixCanBus.tx_errors`, like frames lost on a real bus. Peers are
 discovered by rescanning the folder at most every ``rescan_interval`` s (50 ms) while sending — a
 cheap ``stat`` of the folder, a listing only when it changed — at once after a send error, and at
 once when a newcomer's one-off hello datagram is received; sockets left by dead processes

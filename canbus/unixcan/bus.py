@@ -72,6 +72,10 @@ class UnixCanBus(BusABC):
     :param socket_dir: root folder of the channels (default :func:`default_root`); it must be
         this user's and 0700 (:func:`private_root` creates it so).
     :param rescan_interval: seconds between peer-folder checks while sending (default 0.05).
+    :param send_wait: seconds one send() may wait, in all, for peers whose queue is full to take
+        the frame (default 0.1): a peer that still has not taken it loses that copy (counted) and
+        is not waited for again until it takes one. The real-time nodes pass 0: a stalled peer
+        never delays them.
     :param rcvbuf: optional SO_RCVBUF in bytes.
     """
 
@@ -83,6 +87,7 @@ class UnixCanBus(BusABC):
         fd: bool = False,
         socket_dir: str | os.PathLike | None = None,
         rescan_interval: float = 0.05,
+        send_wait: float = 0.1,
         rcvbuf: int | None = None,
         **kwargs: object,
     ) -> None:
@@ -93,6 +98,8 @@ class UnixCanBus(BusABC):
             )
         self.channel = channel
         self.fd = bool(fd)
+        self.send_wait = max(0.0, float(send_wait))
+        self._stalled: set[socket.socket] = set()  # peers that let a wait run out, not waited for again
         self.receive_own_messages = bool(receive_own_messages)
         self._can_protocol = CanProtocol.CAN_FD if self.fd else CanProtocol.CAN_20
         self.folder = channel_folder(channel, socket_dir)
@@ -211,17 +218,37 @@ class UnixCanBus(BusABC):
         self.tx_errors[_errname(exc)] += 1
         if isinstance(exc, BlockingIOError):
             return  # peer alive but its queue is full: keep it
+        self._stalled.discard(sock)
         path = self._table.drop(sock)
         if path is not None and isinstance(exc, ConnectionRefusedError):
             self._table.unlink_stale(path, None)
         self._table.rescan(force=True)
 
     # ------------------------------------------------------------------ send
-    def send(self, msg: Message, timeout: float | None = None) -> None:
-        """Send ``msg`` to every other node of the channel that accepts it; never blocks.
+    def _wait_to_send(self, sock: socket.socket, frame: bytes, deadline: float) -> bool:
+        """Retry ``frame`` to a peer whose queue is full until ``deadline``: True once it took it.
+        A peer that lets the wait run out is marked stalled and not waited for again until it
+        takes a frame."""
+        if sock in self._stalled:
+            return False
+        poller = select.poll()
+        poller.register(sock.fileno(), select.POLLOUT)  # a datagram peer is writable when its queue has room
+        while (left := deadline - time.monotonic()) > 0.0:
+            poller.poll(max(1, int(left * 1000.0)))
+            try:
+                sock.send(frame)
+                return True
+            except BlockingIOError:
+                continue
+        self._stalled.add(sock)
+        return False
 
-        ``timeout`` is accepted for API compatibility and ignored (sends are non-blocking).
-        Lost copies are counted (``tx_dropped``), not raised.
+    def send(self, msg: Message, timeout: float | None = None) -> None:
+        """Send ``msg`` to every other node of the channel that accepts it.
+
+        A peer whose queue is full is waited for, up to ``timeout`` s in all (None: the bus's
+        ``send_wait``; 0: never wait), then loses that copy. Lost copies are counted
+        (``tx_dropped``), never raised.
         """
         if self._is_shutdown:
             raise can.CanOperationError("unixcan: send on a bus that was shut down")
@@ -232,11 +259,21 @@ class UnixCanBus(BusABC):
         self.tx_frames += 1
         can_id = msg.arbitration_id
         standard = not msg.is_extended_id
+        deadline = 0.0
+        stalled = self._stalled
         for sock, accept in table.targets:
             if accept is not None and not (can_id in accept.std if standard else accept.matches(can_id, True)):
                 continue
             try:
                 sock.send(frame)
+                if stalled:
+                    stalled.discard(sock)  # it takes frames again
+            except BlockingIOError as exc:
+                if not deadline:
+                    wait = self.send_wait if timeout is None else max(0.0, float(timeout))
+                    deadline = time.monotonic() + wait if wait > 0.0 else -1.0
+                if deadline < 0.0 or not self._wait_to_send(sock, frame, deadline):
+                    self._on_send_error(sock, exc)
             except OSError as exc:
                 self._on_send_error(sock, exc)
         if self._self_sock is not None:

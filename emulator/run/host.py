@@ -38,7 +38,7 @@ class Host:
     """The host's end of the run's bus."""
 
     def __init__(self, interface: str, channel: str | None, run_key: str | None = None) -> None:
-        self.bus = open_bus(interface, channel, can_filters=FILTERS)
+        self.bus = open_bus(interface, channel, can_filters=FILTERS, realtime=True)
         self.key = bytes.fromhex(run_key) if run_key else None  # signs every RunControl (canbus/auth.py)
         # a heartbeat counts only with the run key's MAC and a fresh Counter (canbus/auth.py)
         self.guards = {fid: StatusGuard(fid, run_key) for fid in STATUS_BY_ID}

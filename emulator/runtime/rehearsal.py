@@ -24,7 +24,7 @@ from typing import Any, Self
 
 import can
 
-from canbus.bus import refresh_peers
+from canbus.bus import realtime_options, refresh_peers
 from emulator.runtime.node import Node, period_ns
 from emulator.runtime.realtime import monotonic_ns
 from emulator.runtime.serve import serve
@@ -57,8 +57,9 @@ class Rehearsal:
         self.peer: can.BusABC | None = None
         self.ring: Any = None
         try:
-            self.bus = can.Bus(interface=interface, channel=tag)  # the rehearsed node's end
-            self.peer = can.Bus(interface=interface, channel=tag)  # the scratch peer's end
+            rt = realtime_options(interface)  # as the node's own bus: a send never waits
+            self.bus = can.Bus(interface=interface, channel=tag, **rt)  # the rehearsed node's end
+            self.peer = can.Bus(interface=interface, channel=tag, **rt)  # the scratch peer's end
             refresh_peers(self.bus)  # unixcan: each end sees the other at once
             self.node = build(self.bus)
             self.ring = TelemetryRing.create(tag, list(self.node.columns), RING_ROWS)

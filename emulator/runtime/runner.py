@@ -93,7 +93,7 @@ def run_node(spec: NodeSpec, build: Build) -> int:
     start = StartTime.attach(spec.start)
     ring = TelemetryRing.attach(spec.ring)
     trace = FrameLog.attach(spec.trace) if spec.trace else None
-    bus = open_bus(spec.interface, spec.channel)
+    bus = open_bus(spec.interface, spec.channel, realtime=True)
     node = build(bus, ring=ring, trace=trace)
     node.run_control = RunControlGuard(spec.run_key)
     node.run_key = bytes.fromhex(spec.run_key) if spec.run_key else None  # signs its status frames and commands

@@ -14,6 +14,7 @@ from pathlib import Path
 import can
 import pytest
 
+from canbus.bus import open_bus
 from canbus.unixcan import CAN_FRAME, CANFD_FRAME, UnixCanBus, channel_folder
 
 ACK = 0x7F0
@@ -131,7 +132,7 @@ def test_stalled_reader_queue_full_is_counted_not_crashed(channel: str, spawn) -
         t0 = time.monotonic()
         for m in frames:
             bus.send(m)
-        assert time.monotonic() - t0 < 0.5, "send must never block"
+        assert time.monotonic() - t0 < 0.5, "a stalled reader costs one send_wait (0.1 s), then none"
         dropped = bus.tx_dropped
         assert bus.tx_errors["EAGAIN"] == dropped
     got = peer.result()["frames"]
@@ -140,6 +141,39 @@ def test_stalled_reader_queue_full_is_counted_not_crashed(channel: str, spawn) -
     assert len(got) + dropped == n
     assert qlen <= len(got) <= qlen + 2
     assert got == [_key(m) for m in frames[: len(got)]]  # the first ones, in order
+
+
+def test_a_full_queue_is_waited_for_so_a_slow_reader_loses_nothing(channel: str) -> None:
+    """A burst of 500 frames to a reader that takes them one by one, slower than they are sent:
+    with send_wait the sender waits for room and every frame arrives, in order; a real-time
+    node's bus (send_wait 0) loses the copies that found the queue full, each one counted."""
+    n = 500
+    frames = _frames(n, seed=5)
+    for realtime in (False, True):
+        with UnixCanBus(channel) as rx, open_bus("unixcan", channel, realtime=realtime) as tx:
+            assert tx.send_wait == (0.0 if realtime else 0.1)
+            got: list = []
+
+            def read() -> None:
+                while len(got) + tx.tx_dropped < n:
+                    m = rx.recv(0.5)
+                    if m is None:
+                        return
+                    got.append(tuple(_key(m)))
+                    time.sleep(0.0002)  # slower than the sender
+
+            t = threading.Thread(target=read)
+            t.start()
+            for m in frames:
+                tx.send(m)
+            t.join(30)
+            assert len(got) + tx.tx_dropped == n  # every copy arrived or was counted
+            sent = iter(tuple(_key(m)) for m in frames)
+            assert all(g in sent for g in got)  # in the order sent
+            if realtime:
+                assert tx.tx_dropped > 0 and tx.tx_errors["EAGAIN"] == tx.tx_dropped
+            else:
+                assert tx.tx_dropped == 0 and len(got) == n
 
 
 def test_bad_datagrams_ignored_and_counted(channel: str, spawn) -> None:

@@ -1,6 +1,6 @@
 """A real round trip over python-can's socketcan on vcan0 between two processes, decoded with the DBC.
 
-Runs only where vcan0 exists: ``bash ../shared/tools/vcan-vm.sh run .venv/bin/python -m pytest -m vcan
+Runs only where vcan0 exists: ``bash scripts/vcan-guest.sh run .venv/bin/python -m pytest -m vcan
 tests/canbus -q`` (a qemu guest; this host's kernel has no CAN).
 """
 

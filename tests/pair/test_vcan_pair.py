@@ -1,5 +1,5 @@
 """The pair on real SocketCAN vcan0, picked by default because vcan0 is up (a qemu guest here:
-``bash ../shared/tools/vcan-vm.sh run .venv/bin/python -m pytest -m vcan -q``; .ci/run does it).
+``bash scripts/vcan-guest.sh run .venv/bin/python -m pytest -m vcan -q``; .ci/run does it).
 
 The guest is software-emulated (TCG), 15–40× slower than the host, so the test runs
 speed_loop_1ms at a 4 ms period and checks behaviour, not the guest's speed: the run chose

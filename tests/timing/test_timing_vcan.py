@@ -1,5 +1,5 @@
 """``pmsm-hil timing`` on real SocketCAN vcan0, in the qemu guest that has it (.ci/run:
-``vcan-vm.sh run … pytest -m vcan``). The guest is emulated and 15–40× slower, so the period is
+``scripts/vcan-guest.sh run … pytest -m vcan``). The guest is emulated and 15–40× slower, so the period is
 one it can hold and only the report's completeness is asserted, not its figures."""
 
 from __future__ import annotations
