@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scenarios", default="paper_nodist,paper_dist", metavar="NAMES",
                    help="comma-separated scenarios (shipped names or files; default paper_nodist,paper_dist; "
                         "paper_dist_reversed is the load reversal the paper leaves open)")  # fmt: skip
-    b.add_argument("--controllers", default="all", metavar="NAMES", help=f"comma-separated, or all: {', '.join(CONTROLLERS)}")
+    b.add_argument("--controllers", default="all", metavar="NAMES", help="comma-separated, or all: the paper's laws")
     b.add_argument("--realtime", action="store_true", help="run each as the real pair over the bus (one after the other)")
     b.add_argument("--workers", type=int, default=0, help="Dask worker processes of the local cluster (default: the CPUs)")
     b.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -178,14 +178,16 @@ def _items(text: str, flag: str) -> list[str]:
     return out
 
 
-def _controllers(text: str) -> list[str]:
-    """--controllers: comma-separated names, or all."""
+def _controllers(text: str, allowed: tuple[str, ...] = CONTROLLERS, why: str = "") -> list[str]:
+    """--controllers: comma-separated names among ``allowed`` (``why``: what a known controller
+    left out of them is not), or all of them."""
     ctrls = _items(text, "--controllers")
     if ctrls == ["all"]:
-        return list(CONTROLLERS)
-    bad = [c for c in ctrls if c not in CONTROLLERS]
+        return list(allowed)
+    bad = [c for c in ctrls if c not in allowed]
     if bad:
-        raise ScenarioError(f"--controllers: unknown controller {bad[0]!r}; allowed: all, {', '.join(CONTROLLERS)}")
+        what = f"{bad[0]!r} is not {why}" if bad[0] in CONTROLLERS else f"unknown controller {bad[0]!r}"
+        raise ScenarioError(f"--controllers: {what}; allowed: all, {', '.join(allowed)}")
     twice = [c for c in dict.fromkeys(ctrls) if ctrls.count(c) > 1]
     if twice:
         raise ScenarioError(f"--controllers {text}: {twice[0]!r} is named twice")
@@ -342,11 +344,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     import time
 
     from emulator.bench import BenchOptions, run_bench
+    from emulator.bench.paper import PAPER_LAWS
     from emulator.run.scenario import resolve_scenario_path
 
     gains = tuple(_gains_spec(g) for g in _items(args.gains, "--gains"))
     scenarios = tuple(str(resolve_scenario_path(s)) for s in _items(args.scenarios, "--scenarios"))
-    ctrls = _controllers(args.controllers)
+    ctrls = _controllers(args.controllers, PAPER_LAWS, "one of the paper's laws, which the benchmark compares")
     if args.workers < 0:
         raise ScenarioError(f"--workers {args.workers}: must be 0 (the CPUs) or more")
     for flag, v, lo in (("--reps", args.reps, 2), ("--population", args.population, 4), ("--generations", args.generations, 1),

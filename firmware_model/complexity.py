@@ -393,6 +393,7 @@ PAPER_COMPLEXITY: dict[str, dict[str, str | float]] = {
     "adaptive": {"states": "1 (adaptive gain)", "mul": "~25", "memory": "Medium", "relative": 1.6},
     "super_twisting": {"states": "1 (aux. η)", "mul": "~22", "memory": "Medium", "relative": 1.5},
 }
+NOT_PRINTED: dict[str, str | float] = {"states": "—", "mul": "—", "memory": "—", "relative": "—"}
 ESO_MULTIPLIES = 5  # Ts·d̂, χTs·u, L1·ε, L2·ε, d̂/χ (the paper counts the law without its observer)
 
 
@@ -416,16 +417,17 @@ def format_paper_table(results: dict[str, list[dict]]) -> str:
     for gains, rows in results.items():
         base = next((r for r in rows if r["name"] == "conventional"), rows[0])
         for r in rows:
-            pp = PAPER_COMPLEXITY[r["name"]]
+            pp = PAPER_COMPLEXITY.get(r["name"], NOT_PRINTED)  # a law the paper does not have
             mul = r["ops"]["mul"] - ESO_MULTIPLIES
             buf = f" + {r['buffer_bytes'] // 4}-sample buffer" if r["buffer_bytes"] else ""
             mem = f"{memory_class(r['law_state_bytes'])} ({r['law_state_bytes']} B)"
             rel_us = r["us_median"] / base["us_median"] if base["us_median"] else float("nan")
             rel_ops = r["ops_total"] / base["ops_total"] if base["ops_total"] else float("nan")
+            paper_rel = f"{pp['relative']:.1f}×" if isinstance(pp["relative"], float) else pp["relative"]
             lines.append(
                 f"| {PAPER_NAMES[r['name']]} | {gains} | {pp['states']} / {r['law_states']}{buf} | "
                 f"{pp['mul']} / {mul:.1f} | {pp['memory']} / {mem} | "
-                f"{pp['relative']:.1f}× / {rel_us:.2f}× / {rel_ops:.2f}× |"
+                f"{paper_rel} / {rel_us:.2f}× / {rel_ops:.2f}× |"
             )
     lines += [
         "",

@@ -56,21 +56,21 @@ class BenchOptions:
 
 
 def cases_of(opts: BenchOptions) -> list[Case]:
-    from firmware_model import CONTROLLER_NAMES
+    from emulator.bench.paper import PAPER_LAWS
 
-    names = opts.controllers or CONTROLLER_NAMES
+    names = opts.controllers or PAPER_LAWS
     return [Case(c, gains_label(g), g, s, opts.duration) for s in opts.scenarios for g in opts.gains for c in names]
 
 
 def complexity_of(args: tuple[str, int]) -> tuple[dict[str, Any], list[dict]]:
     """Measured cost per step of every law for one gain set: (its deterministic part for
     results.json: operation counts and bytes, not µs; the measure() rows for the table)."""
-    from firmware_model import CONTROLLER_NAMES
+    from emulator.bench.paper import PAPER_LAWS
     from firmware_model.complexity import measure
 
     gains, steps = args
     rows = [measure(n, steps=steps, controller_cfg={"gains": gains}, count_steps=min(steps, 300), repeats=1)
-            for n in CONTROLLER_NAMES]  # fmt: skip
+            for n in PAPER_LAWS]  # fmt: skip
     stable = {r["name"]: {"ops": r["ops"], "ops_total": r["ops_total"], "state_bytes": r["state_bytes"],
                           "buffer_bytes": r["buffer_bytes"], "law_state_bytes": r["law_state_bytes"],
                           "law_states": r["law_states"]} for r in rows}  # fmt: skip
@@ -213,17 +213,18 @@ def run_bench(opts: BenchOptions) -> Path:
 
     from emulator.bench import experiments, heldout, report
     from emulator.bench.float_loop import float_row
+    from emulator.bench.paper import PAPER_LAWS
     from emulator.study.engine import open_engine
     from emulator.study.jobs import run_job
     from emulator.study.pareto import ParetoOptions, ParetoStudy, pareto_fronts
-    from firmware_model import CONTROLLER_NAMES, gain_set
+    from firmware_model import gain_set
     from firmware_model.complexity import format_paper_table
 
     t_start = time.time()
     out = opts.out
     cases = cases_of(opts)
     scens = list(dict.fromkeys(c.scenario_name for c in cases))
-    names = tuple(opts.controllers or CONTROLLER_NAMES)
+    names = tuple(opts.controllers or PAPER_LAWS)
     labels = tuple(gains_label(g) for g in opts.gains)
     study_sets = tuple(g for g in opts.gains if g in DEFAULT_SETS) or ("paper",)
     ext_jobs: list[Any] = []

@@ -27,6 +27,7 @@ from typing import Any
 from emulator.bench.paper import (
     BAND_PCT,
     INDICES,
+    PAPER_LAWS,
     PRINTED_EXCURSIONS,
     PRINTED_INDICES,
     PRINTED_RELATIVE_COST,
@@ -52,7 +53,7 @@ from emulator.bench.ties import (
     value_verdict,
     zero_verdict,
 )
-from firmware_model import CONTROLLER_NAMES, PAPER_NAMES
+from firmware_model import PAPER_NAMES
 
 NODIST, DIST = "paper_nodist", "paper_dist"
 BOTH = (NODIST, DIST)
@@ -679,12 +680,12 @@ def _asmc_overshoot_paper() -> Outcome:
 def _claims() -> tuple[Claim, ...]:
     s = SECTION
     stated = tuple(_stated(sr) for sr in STATED_RANKINGS)
-    ess_printed = {(sc, c): _spec(sc, c, "ess") for sc in BOTH for c in CONTROLLER_NAMES}
+    ess_printed = {(sc, c): _spec(sc, c, "ess") for sc in BOTH for c in PAPER_LAWS}
     abs_ess_printed = {k: None if v is None else abs(v) for k, v in ess_printed.items()}
-    over_printed = {(NODIST, c): _spec(NODIST, c, "overshoot") for c in CONTROLLER_NAMES}
-    exc_printed = {(DIST, c): _printed_excursion(c) for c in CONTROLLER_NAMES}
-    whole_printed = {(DIST, c): _spec(DIST, c, "settling") for c in CONTROLLER_NAMES}
-    recovery_printed = {c: _spec(DIST, c, "settling") for c in CONTROLLER_NAMES}
+    over_printed = {(NODIST, c): _spec(NODIST, c, "overshoot") for c in PAPER_LAWS}
+    exc_printed = {(DIST, c): _printed_excursion(c) for c in PAPER_LAWS}
+    whole_printed = {(DIST, c): _spec(DIST, c, "settling") for c in PAPER_LAWS}
+    recovery_printed = {c: _spec(DIST, c, "settling") for c in PAPER_LAWS}
     band = f"±{BAND_PCT} % of {STEP_RPM} r/min = ±{BAND_RPM:g} r/min"
     exc_limit_1pct = float(STEP_RPM) * float(QUOTED["tsmc_excursions_pct"].value) / 100.0
     chatter = ("chatter.steady.hf_rms_A", "chatter.run.hf_rms_A")
@@ -704,7 +705,7 @@ def _claims() -> tuple[Claim, ...]:
                 from_rows(EXCURSION),
                 ("super_twisting",),
                 (),
-                lambda _s: {c: _printed_excursion(c) for c in CONTROLLER_NAMES},
+                lambda _s: {c: _printed_excursion(c) for c in PAPER_LAWS},
             ),
             _rank_claim(
                 "stsmc.dist.smallest_ise",
@@ -1047,7 +1048,7 @@ def _cost_for(cost: Mapping[str, Any] | None, gains: str) -> Cost | None:
     """The cost rows of one gain set from either shape: {controller: {…}} or {gains: {controller: {…}}}."""
     if not cost:
         return None
-    if set(cost) <= set(CONTROLLER_NAMES):
+    if set(cost) <= set(PAPER_LAWS):
         return cost
     per = cost.get(gains)
     return per if isinstance(per, Mapping) and per else None

@@ -17,9 +17,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from emulator.bench.paper import PAPER_LAWS
 from emulator.bench.tables import fmt
 from emulator.study.jobs import RunJob
-from firmware_model import CONTROLLER_NAMES, PAPER_NAMES
+from firmware_model import PAPER_NAMES
 
 UNITS_LAWS = ("conventional", "integral", "terminal", "super_twisting")  # the laws with a `units` reading
 ESO_BANDWIDTHS = (250.0, 500.0, 2000.0, 4000.0)  # [rad/s]; the default 1000 is the paper stage's
@@ -40,10 +41,10 @@ def experiment_jobs(sets: tuple[str, ...], duration: float | None) -> list[RunJo
         for n in UNITS_LAWS:
             jobs.append(_job(s, n, {"base": "paper", "units": "rpm"}, "paper", {"stage": "units_rpm"}, **d))
     for g in sets:
-        for n in CONTROLLER_NAMES:
+        for n in PAPER_LAWS:
             jobs.append(_job("paper_dist", n, g, g, {"stage": "eso_off"}, **{"controller.eso.enabled": False}, **d))
     for bw in ESO_BANDWIDTHS:
-        for n in CONTROLLER_NAMES:
+        for n in PAPER_LAWS:
             jobs.append(_job("paper_dist", n, "tuned", "tuned", {"stage": "eso_bw", "eso_bw": bw},
                              **{"controller.eso.bandwidth": bw}, **d))  # fmt: skip
     for s in SCENARIOS:
@@ -107,7 +108,7 @@ def units_table(base: list[dict[str, Any]], rows: list[dict[str, Any]]) -> str:
     ref = {(r["scenario"], r["controller"]): r for r in base if r["gains"] == "paper"}
     head = "| law | scenario | " + " | ".join(f"{h} rad/s → r/min (paper)" for _, h in KEYS[:4]) + " | nearer the paper |"
     lines = [head, "|---|---|" + "---:|" * 4 + "---|"]
-    for r in sorted(rows, key=lambda r: (CONTROLLER_NAMES.index(r["controller"]), r["scenario"])):
+    for r in sorted(rows, key=lambda r: (PAPER_LAWS.index(r["controller"]), r["scenario"])):
         a = ref.get((r["scenario"], r["controller"]))
         cells, votes = [], []
         for k, _ in KEYS[:4]:
@@ -127,7 +128,7 @@ def eso_off_table(base: list[dict[str, Any]], rows: list[dict[str, Any]]) -> str
     ref = {(r["gains"], r["controller"]): r for r in base if r["scenario"] == "paper_dist"}
     head = "| law | gains | " + " | ".join(f"{h} on → off" for _, h in KEYS) + " | held off |"
     lines = [head, "|---|---|" + "---:|" * (len(KEYS) + 1)]
-    for r in sorted(rows, key=lambda r: (r["gains"], CONTROLLER_NAMES.index(r["controller"]))):
+    for r in sorted(rows, key=lambda r: (r["gains"], PAPER_LAWS.index(r["controller"]))):
         a = ref.get((r["gains"], r["controller"]))
         cells = [f"{_cell(a, k)} → {_cell(r, k)}" for k, _ in KEYS]
         held = "yes" if r.get("in_band") and r.get("in_current") else "no"
@@ -144,7 +145,7 @@ def eso_bw_table(base: list[dict[str, Any]], rows: list[dict[str, Any]]) -> str:
             by[(r["controller"], 1000.0)] = r
     head = "| law | " + " | ".join(f"ω_o = {bw:g} rad/s: IAE / dip 1" for bw in bws) + " |"
     lines = [head, "|---|" + "---:|" * len(bws)]
-    for n in CONTROLLER_NAMES:
+    for n in PAPER_LAWS:
         cells = [f"{_cell(by.get((n, bw)), 'full_run.IAE_rpm')} / {_cell(by.get((n, bw)), 'load_step1.dip_rpm')}"
                  for bw in bws]  # fmt: skip
         lines.append(f"| {PAPER_NAMES[n]} | " + " | ".join(cells) + " |")

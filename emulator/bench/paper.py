@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from decimal import ROUND_HALF_UP, Decimal
 
+from firmware_model.laws import CONTROLLER_NAMES
+
 
 class Printed(float):
     """A number as the paper prints it: its float value, and its ``text`` (the paper's digits,
@@ -133,6 +135,10 @@ PRINTED_INDICES: dict[str, dict[str, tuple[Printed, ...]]] = {
         "super_twisting": _p("125.60", "1.32", "0.63", "0.43"),
     },
 }
+
+#: The laws the paper compares (those its tables print), in the firmware's order: the benchmark's
+#: laws. A law added to the firmware runs everywhere else, not here: it has no printed numbers.
+PAPER_LAWS: tuple[str, ...] = tuple(n for n in CONTROLLER_NAMES if n in PRINTED_INDICES["paper_dist"])
 
 #: The time-domain figures of each controller's section: rise (10–90 %) and settling (2 %) [s],
 #: overshoot [%], steady-state error [r/min] ("0" where the text says zero or ≈ 0, None where it

@@ -11,9 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from emulator.bench.paper import PAPER_LAWS
 from emulator.bench.tables import fmt
 from emulator.study.sweep_plan import SweepOptions, Vary, plan
-from firmware_model import CONTROLLER_NAMES, PAPER_NAMES
+from firmware_model import PAPER_NAMES
 
 SCENARIO = "paper_dist"
 VARIES = (Vary("motor.J", 1.4e-4, 7.0e-4, 5), Vary("motor.psi_f", 0.14, 0.21, 3))  # the nominal 2.8e-4, 0.175 on the grid
@@ -39,7 +40,7 @@ def robustness_table(rows: list[dict[str, Any]]) -> str:
         by.setdefault((r["gains"], r["controller"]), []).append(r)
     lines = ["| law | gains | plants held | ISE at the nominal plant | worst ISE (× nominal) | worst at J, ψf |",
              "|---|---|---:|---:|---:|---|"]  # fmt: skip
-    for (g, n), rs in sorted(by.items(), key=lambda x: (x[0][0], CONTROLLER_NAMES.index(x[0][1]))):
+    for (g, n), rs in sorted(by.items(), key=lambda x: (x[0][0], PAPER_LAWS.index(x[0][1]))):
         held = sum(1 for r in rs if r.get("in_band") and r.get("in_current"))
         nominal = min(rs, key=lambda r: abs(r["motor.J"] / 2.8e-4 - 1.0) + abs(r["motor.psi_f"] / 0.175 - 1.0))
         worst = max(rs, key=lambda r: r.get("full_run.ISE_rpm") or float("inf"))

@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from emulator.bench.figures import COLORS, _plt, _save
-from firmware_model import CONTROLLER_NAMES, PAPER_NAMES
+from emulator.bench.paper import PAPER_LAWS
+from firmware_model import PAPER_NAMES
 
 
 def pareto_figure(fronts: list[dict[str, Any]], path: Path) -> Path:
@@ -51,7 +52,7 @@ def heldout_figure(agg: list[dict[str, Any]], metric: str, path: Path) -> Path:
             a = next((x for x in recs if x["heldout"] == s and x["gains"] == g), None)
             if a is None:
                 continue
-            for i, n in enumerate(CONTROLLER_NAMES):
+            for i, n in enumerate(PAPER_LAWS):
                 c = a["laws"].get(n)
                 if not c or c.get("mean") is None:
                     continue
@@ -59,7 +60,7 @@ def heldout_figure(agg: list[dict[str, Any]], metric: str, path: Path) -> Path:
                 ax.errorbar([i + 0.25 * j], [y], yerr=[[max(y - lo, 0.0)], [max(hi - y, 0.0)]], fmt="o" if j == 0 else "s",
                             color=COLORS[n], mfc=COLORS[n] if j == 0 else "white", ms=5, capsize=3,
                             label=g if i == 0 else None)  # fmt: skip
-        ax.set_xticks(range(len(CONTROLLER_NAMES)), [PAPER_NAMES[n] for n in CONTROLLER_NAMES], rotation=40, fontsize=8)
+        ax.set_xticks(range(len(PAPER_LAWS)), [PAPER_NAMES[n] for n in PAPER_LAWS], rotation=40, fontsize=8)
         means = [c["mean"] for a in recs if a["heldout"] == s for c in a["laws"].values() if c.get("mean") is not None]
         if means and min(means) > 0.0:  # a log scale where every mean is positive (an overshoot may be 0)
             ax.set_yscale("log")

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from emulator.bench.paper import PAPER_LAWS
 from emulator.bench.tables import fmt
 from emulator.study.pareto import OBJECTIVES
-from firmware_model import CONTROLLER_NAMES, PAPER_NAMES
+from firmware_model import PAPER_NAMES
 
 
 def shares_table(rows: list[dict[str, Any]]) -> str:
@@ -16,7 +17,7 @@ def shares_table(rows: list[dict[str, Any]]) -> str:
     sel = [r for r in rows if r.get("share.linear") is not None]
     lines = ["| law | gains | linear | fractional | nonlinear | switching | in the boundary layer | reads as |",
              "|---|---|---:|---:|---:|---:|---:|---|"]  # fmt: skip
-    for r in sorted(sel, key=lambda r: (r["gains"], CONTROLLER_NAMES.index(r["controller"]))):
+    for r in sorted(sel, key=lambda r: (r["gains"], PAPER_LAWS.index(r["controller"]))):
         sh = {k: r[f"share.{k}"] for k in ("linear", "fractional", "nonlinear", "switching", "layer")}
         lines.append(f"| {PAPER_NAMES[r['controller']]} | {r['gains']} | " +
                      " | ".join(f"{100 * sh[k]:.1f} %" for k in ("linear", "fractional", "nonlinear", "switching", "layer")) +
