@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from emulator.analysis.metrics import BAND, BoundTrajectory, compute_metrics
+from emulator.bench.paper import PAPER_LAWS
 from firmware_model.laws import PAPER_NAMES, RPM_PER_RAD_S, law_params
 from firmware_model.params import I_MAX_RANGE_A
 from firmware_model.smc_float import power_term, sgn_phi
@@ -485,7 +486,7 @@ def why_law(name: str, label: str, gains: dict[str, Any], scenario: Any, rows: l
 
 def why(gain_sets: dict[str, dict[str, dict]], scenario: Any, rows: list[dict], printed: dict, *,
         printed_indices: dict | None = None, printed_set: str = "paper") -> list[dict]:  # fmt: skip
-    """Per gain set and law: (a) the manifold's own dynamics, (b) the ideal loop, (c) the ±Imax bound,
+    """Per gain set and law of the paper's (PAPER_LAWS): (a) the manifold's own dynamics, (b) the ideal loop, (c) the ±Imax bound,
     (d) ours, and one attribution line per metric.
 
     gain_sets: label → controller → complete gains; scenario: the resolved Scenario the rows ran
@@ -497,7 +498,7 @@ def why(gain_sets: dict[str, dict[str, dict]], scenario: Any, rows: list[dict], 
     of the set whose gains the printed figures belong to (its laws are held to them).
     """
     return [why_law(name, label, g, scenario, rows, printed, printed_indices, printed_set)
-            for label, s in gain_sets.items() for name, g in s.items()]  # fmt: skip
+            for label, s in gain_sets.items() for name, g in s.items() if name in PAPER_LAWS]  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------------

@@ -10,8 +10,7 @@ import math
 import pytest
 
 from emulator.bench.claims import CLAIMS, claims_markdown, claims_table, largest_excursion, longest_recovery
-from emulator.bench.paper import STATED_RANKINGS
-from firmware_model import CONTROLLER_NAMES
+from emulator.bench.paper import PAPER_LAWS, STATED_RANKINGS
 
 NODIST, DIST = "paper_nodist", "paper_dist"
 TESTS = {
@@ -72,7 +71,7 @@ def make_rows(spread: float = 0.1, gains: str = "g", **over: float | None) -> li
     rows = [
         base_row(s, c, 1.0 + spread * n, gains)
         for s in (NODIST, DIST)
-        for n, c in enumerate(CONTROLLER_NAMES)
+        for n, c in enumerate(PAPER_LAWS)
     ]
     idx = {(r["scenario"], r["controller"]): r for r in rows}
     for k, v in over.items():
@@ -422,7 +421,7 @@ def test_the_papers_own_numbers():
 
 def test_no_ranking_says_disagree_when_the_laws_are_within_one_percent():
     rows = make_rows(spread=0.0015)  # every law within 0.75 % of every other, at every figure
-    cx = {c: {"ops_total": 100.0 * (1 + 0.0015 * n)} for n, c in enumerate(CONTROLLER_NAMES)}
+    cx = {c: {"ops_total": 100.0 * (1 + 0.0015 * n)} for n, c in enumerate(PAPER_LAWS)}
     for c in claims_table(rows, cx):
         if c["test"] in ("best", "worst", "second", "compare-groups", "all-of"):
             assert c["ours"]["g"]["verdict"] == "tie", (c["id"], c["ours"]["g"])

@@ -9,6 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from emulator.bench.paper import PAPER_LAWS
 from emulator.bench.why import (
     conventional_manifold,
     ideal_loop,
@@ -174,7 +175,7 @@ def test_the_report_lists_every_law_of_every_set_and_follows_the_gains(short):
     sets["paper"]["adaptive"] = {**sets["paper"]["adaptive"], "c": 30.0}  # the text must follow c
     printed = {short.name: {"adaptive": {"rise": SimpleNamespace(value=0.00133), "settling": "never"}}}
     items = why(sets, short, fake_rows(short, sets), printed)
-    assert {(i["gains"], i["controller"]) for i in items} == {(g, c) for g, s in sets.items() for c in s}
+    assert {(i["gains"], i["controller"]) for i in items} == {(g, c) for g, s in sets.items() for c in s if c in PAPER_LAWS}
     md = why_markdown(items)
     for label, s in sets.items():
         part = md.split(f"### {label} gains")[1].split("### ")[0]

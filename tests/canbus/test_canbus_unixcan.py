@@ -154,7 +154,7 @@ def test_a_full_queue_is_waited_for_so_a_slow_reader_loses_nothing(channel: str)
             assert tx.send_wait == (0.0 if realtime else 0.1)
             got: list = []
 
-            def read() -> None:
+            def read(got: list = got, rx: can.BusABC = rx, tx: can.BusABC = tx) -> None:
                 while len(got) + tx.tx_dropped < n:
                     m = rx.recv(0.5)
                     if m is None:

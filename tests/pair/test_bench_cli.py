@@ -12,9 +12,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from emulator.bench.paper import PAPER_LAWS
 from emulator.run.lockstep import compare_runs, lockstep_signals
 from emulator.run.scenario import load_scenario
-from firmware_model import CONTROLLER_NAMES
 from tests.conftest import cli, run_cli
 
 FILES = ("report.md", "report.html", "results.json", "results.csv", "comparison.rrd")
@@ -49,7 +49,7 @@ def test_a_short_bench_writes_its_whole_report_and_repeats_exactly(tmp_path):
     runs = data["runs"]
     assert len(runs) == 6 * 2 * 2
     assert {(r["controller"], r["gains"], r["scenario"]) for r in runs} == {
-        (c, g, s) for c in CONTROLLER_NAMES for g in ("paper", "tuned") for s in ("paper_nodist", "paper_dist")}
+        (c, g, s) for c in PAPER_LAWS for g in ("paper", "tuned") for s in ("paper_nodist", "paper_dist")}
     assert all(r["samples"] == 2500 and r["iq_peak_A"] <= 10.0 for r in runs)
     with (a / "results.csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -78,7 +78,7 @@ def test_a_short_bench_writes_its_whole_report_and_repeats_exactly(tmp_path):
     series = read_scalars(a / "comparison.rrd")
     for s in ("paper_nodist", "paper_dist"):
         for g in ("paper", "tuned"):
-            for c in CONTROLLER_NAMES:
+            for c in PAPER_LAWS:
                 ticks, w = series[f"/compare/{s}/{g}/{c}/speed"]
                 run = next(r for r in runs if (r["scenario"], r["gains"], r["controller"]) == (s, g, c))
                 assert ticks[-1] == 2499 and np.isfinite(w).all() and run["samples"] == 2500
