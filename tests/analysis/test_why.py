@@ -175,11 +175,12 @@ def test_the_report_lists_every_law_of_every_set_and_follows_the_gains(short):
     sets["paper"]["adaptive"] = {**sets["paper"]["adaptive"], "c": 30.0}  # the text must follow c
     printed = {short.name: {"adaptive": {"rise": SimpleNamespace(value=0.00133), "settling": "never"}}}
     items = why(sets, short, fake_rows(short, sets), printed)
-    assert {(i["gains"], i["controller"]) for i in items} == {(g, c) for g, s in sets.items() for c in s if c in PAPER_LAWS}
+    in_bench = {(g, c) for g, s in sets.items() for c in s if c in PAPER_LAWS}
+    assert {(i["gains"], i["controller"]) for i in items} == in_bench
     md = why_markdown(items)
     for label, s in sets.items():
         part = md.split(f"### {label} gains")[1].split("### ")[0]
-        for c in s:
+        for c in (c for c in s if c in PAPER_LAWS):
             assert f"| {PAPER_NAMES[c]} | (d) ours |" in part
             assert f"- **{PAPER_NAMES[c]}**" in part
     asmc = next(i for i in items if i["gains"] == "paper" and i["controller"] == "adaptive")
