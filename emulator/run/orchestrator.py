@@ -12,22 +12,20 @@ the Stop is killed. Exit statuses: 0 run completed, 2 bad input, 3 a process of 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
 import secrets
-import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from canbus.auth import new_run_key
 from canbus.claim import ChannelBusyError, ChannelClaim, PrivateFolderError
-from canbus.frames import NodeState, RunCommand
 from emulator.run import adapt
 from emulator.run.host import Host
 from emulator.run.leftovers import clean_leftovers
@@ -35,21 +33,23 @@ from emulator.run.node_process import node_spec_json
 from emulator.run.outdir import OutputError
 from emulator.run.runfolder import discard_run_dir, make_run_dir, write_scenario
 from emulator.run.scenario import Scenario
-from emulator.run.verdict import EXIT_COMPLETED, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OUTPUT
+from emulator.run.supervise import (
+    VIZ_DRAIN_S,
+    Interrupt,
+    said_done,
+    stop_children,
+    supervise,
+    viz_report,
+    wait_viz,
+)
+from emulator.run.verdict import EXIT_COMPLETED, EXIT_INTERRUPTED, EXIT_OUTPUT
 from emulator.runtime import knobs
 from emulator.runtime.cpu_claim import CpuBusyError, CpuClaim, claim_cpus, release_cpus
 from emulator.runtime.isolation import Isolation, format_cpu_list, isolate_cpu, restore
-from emulator.runtime.lifeline import STOP_SIGNALS, die_with_parent
+from emulator.runtime.lifeline import die_with_parent
 from emulator.runtime.realtime import NODE_FIFO_PRIORITY, pick_ctrl_cpu, pick_rt_cpu
 from emulator.runtime.runner import NodeSpec
 from emulator.runtime.shm import FRAME_RECORD, FrameLog, StartTime
-
-STOP_GRACE_S = 1.0  # after the Stop: this long to leave, then killed
-STOP_REPEAT_S = 0.1  # the Stop is sent again this often until every node has left
-START_DELAY_MS = 50  # T0 is this long after the Start: the nodes rehearse meanwhile
-VIZ_READY_TIMEOUT_S = 30.0  # first run on a fresh machine compiles the numba kernel
-SUPERVISE_PERIOD_S = 0.02  # the host polls its bus and its children this often
-TRIPPED = (NodeState.SAFE, NodeState.FAULT)
 
 
 @dataclass
@@ -75,27 +75,6 @@ class RunOutcome:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-class _Interrupt:
-    """SIGINT/SIGTERM/SIGHUP → a flag (the loops and waits poll it): closing the terminal stops the
-    run like Ctrl-C, with its folder written."""
-
-    def __init__(self) -> None:
-        self.hit = False
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _Interrupt:
-        for s in STOP_SIGNALS:
-            self._old[s] = signal.signal(s, self._on)
-        return self
-
-    def _on(self, signum: int, _frame: Any) -> None:
-        self.hit = True
-
-    def __exit__(self, *exc: object) -> None:
-        for s, h in self._old.items():
-            signal.signal(s, h)
-
-
 def _spawn(kind: str, spec_json: str, log_path: Path) -> subprocess.Popen:
     """A node process; its spec goes through a file beside its log (argv is bounded: E2BIG)."""
     spec_path = log_path.with_name(f".{log_path.stem}.spec.json")
@@ -110,35 +89,6 @@ def _spawn(kind: str, spec_json: str, log_path: Path) -> subprocess.Popen:
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
         preexec_fn=die_with_parent(),
     )
-
-
-def _stop_children(procs: dict[str, subprocess.Popen], host: Host | None,
-                   stopped_by: dict[str, str]) -> dict[str, int | None]:  # fmt: skip
-    """Send Stop (again every 100 ms) and wait ≤ 1 s; then SIGTERM (a node writes its report on
-    it) and ≤ 1 s more; then SIGKILL: no orphan survives this function. ``stopped_by`` gets how
-    each node that ignored the Stop was ended."""
-    deadline = time.monotonic() + STOP_GRACE_S
-    next_stop = 0.0
-    while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
-        if host is not None:
-            host.poll()  # the nodes' last heartbeats (stopped) are counted too
-            if time.monotonic() >= next_stop:
-                host.send(RunCommand.STOP)
-                next_stop = time.monotonic() + STOP_REPEAT_S
-        time.sleep(0.005)
-    for name, p in procs.items():
-        if p.poll() is None:
-            p.terminate()
-            stopped_by[name] = f"terminated {STOP_GRACE_S:g} s after the Stop"
-    deadline = time.monotonic() + STOP_GRACE_S
-    while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
-        time.sleep(0.005)
-    for name, p in procs.items():
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-            stopped_by[name] = f"killed {2 * STOP_GRACE_S:g} s after the Stop: its counters are lost"
-    return {name: p.returncode for name, p in procs.items()}
 
 
 @dataclass
@@ -292,9 +242,36 @@ def _claim_cpus(sc: Scenario, opts: RunOptions) -> list[CpuClaim]:
         raise BadInputError(str(exc)) from None
 
 
+@dataclass
+class _Held:
+    """What one run holds while it runs; each release reads it at exit (None/empty: not taken)."""
+
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    host: Host | None = None
+    spool: Path | None = None
+    isolation: Isolation | None = None
+    holds: list[knobs.Hold] = field(default_factory=list)
+    reports: dict[str, Any] = field(default_factory=dict)
+    status: tuple[int, str] = (EXIT_COMPLETED, "completed")
+    not_moved: list[str] = field(default_factory=list)
+    summary: dict[str, Any] | None = None
+
+
+def _kill_children(held: _Held) -> None:
+    """Kill and reap every child still running (idempotent: the normal path has stopped them)."""
+    for p in held.procs.values():
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | None,
                  bus_choice: dict[str, Any]) -> RunOutcome:  # fmt: skip
-    """:func:`run` once its bus is claimed."""
+    """:func:`run` once its bus is claimed. A run context: each acquisition registers its release
+    on one ExitStack, so whatever ends the run (the end, a fault, a signal, an exception) gives
+    everything back in reverse order — the children before the plant CPU's isolation and the
+    kernel knobs, the recording moved once the viz is gone — and the run folder is collected from
+    what was measured before the shared memory goes."""
     from emulator.run.collect import collect_run
 
     cleaned = clean_leftovers()  # a killed run's isolation and shared memory, before this run takes its own
@@ -307,105 +284,121 @@ def _run_claimed(sc: Scenario, opts: RunOptions, interface: str, channel: str | 
         discard_run_dir(run_dir)
         raise OutputError(f"{run_dir}: cannot write the run folder: {exc.strerror}") from None
     tag = f"pmsmhil-{os.getpid()}-{secrets.token_hex(3)}"
-    shared = _Shared.create(tag, sc, _controller_columns(sc, opts))
     rt_cpu = pick_rt_cpu(sc.realtime.cpu)
-    procs: dict[str, subprocess.Popen] = {}
-    status, message = EXIT_COMPLETED, "completed"
-    reports: dict[str, Any] = {}
-    host: Host | None = None
     t_start = time.time()
     own_affinity = os.sched_getaffinity(0)
     # the CPUs the plant does not use: the viz runs there, and so does this process while it waits
     others = sorted(own_affinity - {rt_cpu}) if rt_cpu is not None else []
-    isolation: Isolation | None = None
-    holds: list[knobs.Hold] = []
-    spool: Path | None = None
+    held = _Held()
+    reports = held.reports
 
-    def isolate() -> None:
-        """Once both nodes are ready (start-up runs with the machine as it was): the plant's CPU
-        for the paced part only."""
-        nonlocal isolation
-        if sc.realtime.isolate and rt_cpu is not None and others:
-            ctrl_cpu = pick_ctrl_cpu(rt_cpu)
-            softirq_cpus = sorted({rt_cpu} | ({ctrl_cpu} if ctrl_cpu is not None else set()))
-            isolation = isolate_cpu(rt_cpu, others, softirq_cpus=softirq_cpus,
-                                    softirq_priority=NODE_FIFO_PRIORITY + 1 if sc.realtime.sched_fifo else None)
+    with contextlib.ExitStack() as stack:
+        shared = _Shared.create(tag, sc, _controller_columns(sc, opts))
+        stack.callback(shared.close)
+        intr = stack.enter_context(Interrupt())  # a stop signal from here to the end is a flag, not an exception
 
-    try:
-        with _Interrupt() as intr:
-            if opts.viz != "off":
-                spool = recording_spool(sc, tag) if not opts.lockstep else None
-                procs["viz"] = _spawn_viz(sc, opts, run_dir, shared, others, spool)
-            if others:
-                os.sched_setaffinity(0, set(others))
-            if opts.lockstep:
-                status, message, reports = _run_lockstep(sc, shared, intr, opts)
-            else:
-                run_key = new_run_key()  # RunControl is accepted only from this host (canbus/auth.py)
-                host = Host(interface, channel, run_key)
-                holds, plant_spin_us, reports["plant_shape"] = _plant_shape(sc, rt_cpu, others)
-                _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, procs, run_key, plant_spin_us)
-                status, message = _supervise(sc, procs, host, shared, intr, opts, viz_log=run_dir / "viz.log"
-                                             if "viz" in procs else None, on_ready=isolate)  # fmt: skip
-            shared.plant_ring.close_writer()  # for a killed writer; harmless after a clean close
-            shared.ctrl_ring.close_writer()
-            reports["stopped_by"] = {}
-            codes = _stop_children({k: v for k, v in procs.items() if k != "viz"}, host, reports["stopped_by"])
-            if "viz" in procs:
-                _wait_viz(procs["viz"], intr)
-                reports["viz"] = _viz_report(procs["viz"], run_dir)
-            if intr.hit and status == EXIT_COMPLETED:
-                status, message = EXIT_INTERRUPTED, "stopped by Ctrl-C, SIGTERM or SIGHUP"
-            for spec in run_dir.glob(".*.spec.json"):
-                spec.unlink()
-            for name in ("plant", "ctrl"):
-                p = run_dir / f".{name}.json"
-                if p.exists():
-                    reports[name] = json.loads(p.read_text())
-                    p.unlink()
-            reports["exit_codes"] = codes
-            if host is not None:
-                reports["host"] = host.report()
-    finally:
-        os.sched_setaffinity(0, own_affinity)  # the caller (a benchmark, a test) gets its CPUs back
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        if host is not None:
-            host.close()
-        if spool is not None and spool.exists():  # the viz was killed before it moved it
-            from viz.process import move_recording
-
-            move_recording(spool, run_dir / "recording.rrd")
-        if isolation is not None:  # after the children: nothing of the run is left on the plant's CPU
-            restore(isolation)
-            reports["isolation"] = isolation.report()
-        for h in holds:
-            knobs.release(h)
-        if holds:
-            reports["kernel_knobs"] = {h.knob.name: h.report() for h in holds}
-        not_moved = []
-        if spool is not None and spool.exists():  # the move failed (a full disk): /dev/shm keeps nothing
-            spool.unlink()
-            not_moved.append("recording.rrd: could not be moved from the spool (see viz.log)")
-        viz = reports.get("viz")
-        if viz is not None and not viz["said_done"] and not intr.hit:  # killed mid-run: the rings hold it all
-            _rebuild_recording(sc, run_dir, shared, viz)
-        try:
-            summary = collect_run(
+        def collect() -> None:
+            """Last before the shared memory goes: the run folder from the rings and the reports."""
+            held.summary = collect_run(
                 run_dir, sc, shared.plant_ring, shared.ctrl_ring, shared.trace, reports=reports, bus_choice=bus_choice,
-                lockstep=opts.lockstep, status=(status, message), wall_s=time.time() - t_start,
-                bus_logs=opts.bus_logs, t0_wall=_t0_wall(shared.start) or t_start, fail_on_faults=opts.fail_on_faults,
+                lockstep=opts.lockstep, status=held.status, wall_s=time.time() - t_start, bus_logs=opts.bus_logs,
+                t0_wall=_t0_wall(shared.start) or t_start, fail_on_faults=opts.fail_on_faults,
             )  # fmt: skip
-        finally:
-            shared.close()
+
+        def settle_recording() -> None:
+            """Once the viz is gone: a spool it could not move is dropped (/dev/shm keeps nothing),
+            a recording it did not finish is rebuilt from the rings."""
+            if held.spool is not None and held.spool.exists():
+                held.spool.unlink()
+                held.not_moved.append("recording.rrd: could not be moved from the spool (see viz.log)")
+            viz = reports.get("viz")
+            if viz is not None and not viz["said_done"] and not intr.hit:  # killed mid-run: the rings hold it all
+                _rebuild_recording(sc, run_dir, shared, viz)
+
+        stack.callback(collect)
+        stack.callback(settle_recording)
+        if opts.viz != "off":
+            held.spool = recording_spool(sc, tag) if not opts.lockstep else None
+            if held.spool is not None:
+                stack.callback(_move_spool, held.spool, run_dir)  # after the viz is killed (below)
+            held.procs["viz"] = _spawn_viz(sc, opts, run_dir, shared, others, held.spool)
+            stack.callback(_kill_children, held)
+        if others:
+            os.sched_setaffinity(0, set(others))
+            stack.callback(os.sched_setaffinity, 0, own_affinity)  # the caller (a benchmark, a test) gets its CPUs back
+
+        def isolate() -> None:
+            """Once both nodes are ready (start-up runs with the machine as it was): the plant's CPU
+            for the paced part only; given back after the children are gone."""
+            if sc.realtime.isolate and rt_cpu is not None and others:
+                ctrl_cpu = pick_ctrl_cpu(rt_cpu)
+                softirq_cpus = sorted({rt_cpu} | ({ctrl_cpu} if ctrl_cpu is not None else set()))
+                held.isolation = isolate_cpu(rt_cpu, others, softirq_cpus=softirq_cpus,
+                                             softirq_priority=NODE_FIFO_PRIORITY + 1 if sc.realtime.sched_fifo else None)
+                stack.callback(_restore_isolation, held)
+                stack.callback(_kill_children, held)  # first: nothing of the run is left on the plant's CPU
+
+        if opts.lockstep:
+            code, message, lockstep_reports = _run_lockstep(sc, shared, intr, opts)
+            held.status = (code, message)
+            reports.update(lockstep_reports)
+        else:
+            run_key = new_run_key()  # RunControl is accepted only from this host (canbus/auth.py)
+            held.host = host = stack.enter_context(contextlib.closing(Host(interface, channel, run_key)))
+            held.holds, plant_spin_us, reports["plant_shape"] = _plant_shape(sc, rt_cpu, others)
+            stack.callback(_release_knobs, held)
+            stack.callback(_kill_children, held)
+            _spawn_pair(sc, opts, run_dir, shared, interface, channel, rt_cpu, held.procs, run_key, plant_spin_us)
+            held.status = supervise(sc, held.procs, host, shared, intr, opts, viz_log=run_dir / "viz.log"
+                                     if "viz" in held.procs else None, on_ready=isolate)  # fmt: skip
+        shared.plant_ring.close_writer()  # for a killed writer; harmless after a clean close
+        shared.ctrl_ring.close_writer()
+        reports["stopped_by"] = {}
+        codes = stop_children({k: v for k, v in held.procs.items() if k != "viz"}, held.host, reports["stopped_by"])
+        if "viz" in held.procs:
+            wait_viz(held.procs["viz"], intr)
+            reports["viz"] = viz_report(held.procs["viz"], run_dir)
+        if intr.hit and held.status[0] == EXIT_COMPLETED:
+            held.status = (EXIT_INTERRUPTED, "stopped by Ctrl-C, SIGTERM or SIGHUP")
+        for spec in run_dir.glob(".*.spec.json"):
+            spec.unlink()
+        for name in ("plant", "ctrl"):
+            p = run_dir / f".{name}.json"
+            if p.exists():
+                reports[name] = json.loads(p.read_text())
+                p.unlink()
+        reports["exit_codes"] = codes
+        if held.host is not None:
+            reports["host"] = held.host.report()
+    summary = held.summary
+    assert summary is not None  # collect() ran, or its exception propagated
     verdict = summary["verdict"]
     status, message = verdict.exit_code, verdict.message
-    problems = not_moved + summary.get("not_written", [])
+    problems = held.not_moved + summary.get("not_written", [])
     if problems:
         status, message = EXIT_OUTPUT, f"failed: run folder {run_dir} incomplete: {'; '.join(problems)}"
     return RunOutcome(run_dir=run_dir, status=status, message=message, summary=summary)
+
+
+def _move_spool(spool: Path, run_dir: Path) -> None:
+    """The viz was killed before it moved the recording out of the spool: move it now."""
+    if spool.exists():
+        from viz.process import move_recording
+
+        move_recording(spool, run_dir / "recording.rrd")
+
+
+def _restore_isolation(held: _Held) -> None:
+    if held.isolation is not None:
+        restore(held.isolation)
+        held.reports["isolation"] = held.isolation.report()
+
+
+def _release_knobs(held: _Held) -> None:
+    for h in held.holds:
+        knobs.release(h)
+    if held.holds:
+        held.reports["kernel_knobs"] = {h.knob.name: h.report() for h in held.holds}
 
 
 def _spawn_viz(sc: Scenario, opts: RunOptions, run_dir: Path, shared: _Shared, others: list[int],
@@ -509,7 +502,7 @@ class BadInputError(Exception):
 BadInput = BadInputError
 
 
-def _run_lockstep(sc: Scenario, shared: _Shared, intr: _Interrupt, opts: RunOptions) -> tuple[int, str, dict[str, Any]]:
+def _run_lockstep(sc: Scenario, shared: _Shared, intr: Interrupt, opts: RunOptions) -> tuple[int, str, dict[str, Any]]:
     from emulator.run.lockstep import run_lockstep
 
     res = run_lockstep(sc, plant_ring=shared.plant_ring, ctrl_ring=shared.ctrl_ring, frame_log=shared.trace,
@@ -526,126 +519,6 @@ def _run_lockstep(sc: Scenario, shared: _Shared, intr: _Interrupt, opts: RunOpti
     return EXIT_COMPLETED, "completed", reports
 
 
-def _viz_ready(procs: dict[str, subprocess.Popen], viz_log: Path | None, t_viz: float) -> bool:
-    """True once the viz says it is ready, or when it is absent, late or gone (the run does not wait)."""
-    if viz_log is None or time.monotonic() > t_viz or procs["viz"].poll() is not None:
-        return True
-    try:
-        return "viz: ready" in viz_log.read_text()
-    except OSError:
-        return False
-
-
-def _await_ready(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, intr: _Interrupt,
-                 viz_log: Path | None) -> tuple[int, str] | None:  # fmt: skip
-    """Wait for both nodes' ready heartbeats (and the viz, so that it shows the run from its
-    start); None when they are ready, else the run's (status, message)."""
-    t_wait = time.monotonic() + sc.realtime.ready_timeout_s
-    t_viz = time.monotonic() + VIZ_READY_TIMEOUT_S
-    while True:
-        host.poll()
-        if host.ready("plant") and host.ready("controller") and _viz_ready(procs, viz_log, t_viz):
-            return None
-        for name in ("plant", "controller"):
-            rc = procs[name].poll()
-            if rc is not None:
-                return EXIT_FAILED, f"{name} process exited during start-up (status {rc}); see its log"
-        if intr.hit:
-            return EXIT_INTERRUPTED, "interrupted before the start"
-        if time.monotonic() > t_wait:
-            late = [n for n in ("plant", "controller") if not host.ready(n)]
-            return EXIT_FAILED, (f"the pair was not ready within {sc.realtime.ready_timeout_s:g} s "
-                                       f"(not ready: {', '.join(late) or 'viz'}; on a slow machine raise "
-                                       "realtime.ready_timeout_s)")  # fmt: skip
-        time.sleep(SUPERVISE_PERIOD_S)
-
-
-def _supervise(sc: Scenario, procs: dict[str, subprocess.Popen], host: Host, shared: _Shared, intr: _Interrupt,
-               opts: RunOptions, viz_log: Path | None = None,
-               on_ready: Callable[[], None] | None = None) -> tuple[int, str]:  # fmt: skip
-    """Start the run once the pair is ready (``on_ready`` is called just before), then watch it
-    until the plant has finished: re-enable a tripped drive (``drive.host_reenable_ms``), name a
-    process that died. Past the start, what the host acts on is what it sees itself: its child
-    processes and the plant's telemetry ring (the tick count and the drive's state), never a
-    status frame, so a forged heartbeat cannot stop the run or make the host re-enable a drive."""
-    failed = _await_ready(sc, procs, host, intr, viz_log)
-    if failed is not None:
-        return failed
-    if on_ready is not None:
-        on_ready()
-    shared.start.t0_ns = time.monotonic_ns() + START_DELAY_MS * 1_000_000
-    host.send(RunCommand.START, START_DELAY_MS)
-    bar = None
-    if opts.progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=sc.n_ticks, desc="run", unit="tick", unit_scale=True, mininterval=0.5, leave=False)
-    status, message = EXIT_COMPLETED, "completed"
-    ctrl_dead_reported = False
-    last = 0
-    reenable_ms = sc.drive.host_reenable_ms
-    tripped_at: float | None = None
-    drive_col = shared.plant_ring.column_index("drive_state")
-    while True:
-        host.poll()  # heartbeats: counted for the report, but what the host acts on it sees itself
-        k = shared.plant_ring.count
-        # the drive's state from the plant's own telemetry ring (shared memory, this host's child
-        # writes it), not from a status frame anyone on the bus could send
-        latest = shared.plant_ring.latest(drive_col)
-        plant_state = None if latest is None else int(latest)
-        if reenable_ms is not None:  # the host's supervision of the drive (see DriveConfig)
-            if plant_state in TRIPPED:
-                now = time.monotonic()
-                if tripped_at is None:
-                    tripped_at = now
-                elif (now - tripped_at) * 1e3 >= reenable_ms:
-                    host.send(RunCommand.ENABLE)
-                    tripped_at = None
-            else:
-                tripped_at = None
-        if bar is not None:
-            bar.update(k - last)
-            last = k
-        rc_p = procs["plant"].poll()
-        rc_c = procs["controller"].poll()
-        if rc_p is not None:
-            if rc_p not in (EXIT_COMPLETED, EXIT_INTERRUPTED) and not intr.hit:  # its own statuses (runner.NODE_EXIT)
-                status, message = EXIT_FAILED, f"plant process died (status {rc_p}) at tick {k}"
-            break
-        if k >= sc.n_ticks:  # its last tick is in its ring (its STOPPED heartbeat may be lost, or forged)
-            break
-        if rc_c is not None and not ctrl_dead_reported and not intr.hit:
-            ctrl_dead_reported = True
-            status = EXIT_FAILED
-            message = (f"controller process died (status {rc_c}) at t = {k * sc.control_period:.4f} s "
-                       f"(tick {k}); the plant kept running on its watchdog")  # fmt: skip
-        if intr.hit:
-            break
-        time.sleep(SUPERVISE_PERIOD_S)
-    if bar is not None:
-        bar.close()
-    return status, message
-
-
-VIZ_DRAIN_S = 120.0  # a viz that has not finished the recording by then is killed
-VIZ_INTERRUPT_GRACE_S = 5.0  # after Ctrl-C: this long to finish on its own, then SIGINT ...
-VIZ_SIGINT_GRACE_S = 10.0  # ... and this long to drain what is left, then it is killed
-
-
-def _said_done(log: Path) -> bool:
-    """The viz writes ``viz: done`` to its log as its last act, once its recording is closed."""
-    try:
-        return "viz: done" in log.read_text(errors="replace")
-    except OSError:
-        return False
-
-
-def _viz_report(p: subprocess.Popen, run_dir: Path) -> dict[str, Any]:
-    """Whether the viz finished its recording."""
-    done = _said_done(run_dir / "viz.log")
-    return {"exit_code": p.returncode, "finished": bool(done and p.returncode == 0), "said_done": done}
-
-
 def _rebuild_recording(sc: Scenario, run_dir: Path, shared: _Shared, viz: dict[str, Any]) -> None:
     """The viz died before it finished: write recording.rrd again from the rings, which hold
     every tick of the run (after the real-time part: nothing is left to disturb)."""
@@ -656,20 +529,5 @@ def _rebuild_recording(sc: Scenario, run_dir: Path, shared: _Shared, viz: dict[s
     except subprocess.TimeoutExpired:
         p.kill()
         p.wait()
-    viz["rebuilt"] = p.returncode == 0 and _said_done(run_dir / "viz-rebuild.log")
+    viz["rebuilt"] = p.returncode == 0 and said_done(run_dir / "viz-rebuild.log")
 
-
-def _wait_viz(p: subprocess.Popen, intr: _Interrupt) -> None:
-    """The viz drains the closed rings and finishes the recording; give it time, then stop it."""
-    start = time.monotonic()
-    limit = start + VIZ_DRAIN_S
-    asked = False
-    while p.poll() is None and time.monotonic() < limit:
-        if intr.hit and not asked and time.monotonic() > start + VIZ_INTERRUPT_GRACE_S:
-            p.send_signal(signal.SIGINT)  # drains what is left, then leaves
-            asked = True
-            limit = min(limit, time.monotonic() + VIZ_SIGINT_GRACE_S)
-        time.sleep(0.05)
-    if p.poll() is None:
-        p.kill()
-        p.wait()
