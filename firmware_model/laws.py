@@ -46,7 +46,8 @@ PAPER_NAMES: dict[str, str] = {
     "super_twisting": "STSMC",
 }
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)  #: r/min per rad/s, the project's one conversion (and its inverse)
+RAD_S_PER_RPM = 2.0 * math.pi / 60.0
 
 
 def finite_number(v: object) -> bool:

@@ -78,7 +78,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+from firmware_model.laws import RPM_PER_RAD_S
+
 _BISECT_STEPS = 200  # halvings of a bracket: far below float resolution
 _SERIES = 1e-2  # below this R·t/L the back-EMF current uses its Taylor series (no cancellation)
 
@@ -244,11 +245,11 @@ def excursion_bound(
     sigma = max(0.0, sigma0 + c * X)
     return {
         "bound_rad_s": X,
-        "bound_rpm": X * RAD_S_TO_RPM,
+        "bound_rpm": X * RPM_PER_RAD_S,
         "delay_part_rad_s": a,
-        "delay_part_rpm": a * RAD_S_TO_RPM,
+        "delay_part_rpm": a * RPM_PER_RAD_S,
         "slew_part_rad_s": b,
-        "slew_part_rpm": b * RAD_S_TO_RPM,
+        "slew_part_rpm": b * RPM_PER_RAD_S,
         "t_act": t_act,
         "delay_s": d,
         "tau_r": tau_r,

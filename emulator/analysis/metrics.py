@@ -58,8 +58,8 @@ from typing import Any
 import numpy as np
 
 from emulator.analysis.excursion_bound import excursion_bound
+from firmware_model.laws import RPM_PER_RAD_S
 
-RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 BAND = 0.02  # settling / recovery band, fraction of |step size|
 STEADY_WINDOW_S = 0.05  # steady-state window [s]
 
@@ -141,10 +141,10 @@ def _integrals(t: np.ndarray, e: np.ndarray, t0: float) -> dict[str, float]:
 
 
 _INDEX_UNITS = {
-    "ISE": ("(rad/s)^2·s", "(r/min)^2·s", RAD_S_TO_RPM**2),
-    "IAE": ("rad/s·s", "r/min·s", RAD_S_TO_RPM),
-    "ITSE": ("(rad/s)^2·s^2", "(r/min)^2·s^2", RAD_S_TO_RPM**2),
-    "ITAE": ("rad/s·s^2", "r/min·s^2", RAD_S_TO_RPM),
+    "ISE": ("(rad/s)^2·s", "(r/min)^2·s", RPM_PER_RAD_S**2),
+    "IAE": ("rad/s·s", "r/min·s", RPM_PER_RAD_S),
+    "ITSE": ("(rad/s)^2·s^2", "(r/min)^2·s^2", RPM_PER_RAD_S**2),
+    "ITAE": ("rad/s·s^2", "r/min·s^2", RPM_PER_RAD_S),
 }
 
 
@@ -406,7 +406,7 @@ def compute_metrics(
         "w_start": _q(sw.w_start, "rad/s"),
         "w_target": _q(sw.w_target, "rad/s"),
         "step_size_rad_s": _q(sw.delta, "rad/s"),
-        "step_size_rpm": _q(sw.delta * RAD_S_TO_RPM, "r/min"),
+        "step_size_rpm": _q(sw.delta * RPM_PER_RAD_S, "r/min"),
         "window_end": _q(float(t[sw.i_last]) if not math.isfinite(sw.t_end) else sw.t_end, "s"),
         "band_rad_s": _q(sw.band, "rad/s"),
     }
@@ -414,7 +414,7 @@ def compute_metrics(
     last = t >= t[-1] - STEADY_WINDOW_S
     full_run = _index_block(_integrals(t[t >= t[sw.i_step]], e[t >= t[sw.i_step]], sw.step_time), b_idx)
     full_run["steady_state_error_rad_s"] = _q(float(np.mean(e[last])), "rad/s")
-    full_run["steady_state_error_rpm"] = _q(float(np.mean(e[last])) * RAD_S_TO_RPM, "r/min")
+    full_run["steady_state_error_rpm"] = _q(float(np.mean(e[last])) * RPM_PER_RAD_S, "r/min")
     full_run["steady_window"] = _q(float(t[-1] - t[last][0]), "s")
     return {
         "schema": "pmsm-hil/metrics/1",
@@ -474,7 +474,7 @@ def _tracking(sw: StepWindow, t: np.ndarray, e: np.ndarray, w: np.ndarray, b_idx
     tracking["overshoot"] = _q(overshoot, "%", bound=0.0)
     sse_w = ts_ >= ts_[-1] - STEADY_WINDOW_S
     tracking["steady_state_error_rad_s"] = _q(float(np.mean(es_[sse_w])), "rad/s")
-    tracking["steady_state_error_rpm"] = _q(float(np.mean(es_[sse_w])) * RAD_S_TO_RPM, "r/min")
+    tracking["steady_state_error_rpm"] = _q(float(np.mean(es_[sse_w])) * RPM_PER_RAD_S, "r/min")
     return tracking
 
 
@@ -533,16 +533,16 @@ def _load_step(j: int, loads: list[tuple[float, float]], t: np.ndarray, e: np.nd
     kp, kn = int(np.argmax(ej)), int(np.argmin(ej))
     entry.update({
         "dip_rad_s": _q(dip, "rad/s"),
-        "dip_rpm": _q(dip * RAD_S_TO_RPM, "r/min"),
+        "dip_rpm": _q(dip * RPM_PER_RAD_S, "r/min"),
         "dip_pct_of_ref": _q(dip / abs(ref_here) * 100.0 if ref_here != 0 else None, "%"),
         "time_of_dip": _q(float(tj[k] - tl), "s"),
         "recovery_time": _q((0.0 if t_exit is None else t_exit - tl) if settled else None, "s"),
         "band_rad_s": _q(b, "rad/s"),
         "exc_pos_rad_s": _q(float(ej[kp]), "rad/s"),
-        "exc_pos_rpm": _q(float(ej[kp]) * RAD_S_TO_RPM, "r/min"),
+        "exc_pos_rpm": _q(float(ej[kp]) * RPM_PER_RAD_S, "r/min"),
         "exc_pos_time": _q(float(tj[kp] - tl), "s"),
         "exc_neg_rad_s": _q(float(ej[kn]), "rad/s"),
-        "exc_neg_rpm": _q(float(ej[kn]) * RAD_S_TO_RPM, "r/min"),
+        "exc_neg_rpm": _q(float(ej[kn]) * RPM_PER_RAD_S, "r/min"),
         "exc_neg_time": _q(float(tj[kn] - tl), "s"),
     })  # fmt: skip
     if plant is not None:
@@ -588,5 +588,5 @@ def _excursion_bound(d_tq: float, t_prev: float, tl: float, t_next: float, t: np
                                     sampling_margin=r["sampling_margin_rad_s"], **more),
         "excursion_bound_rpm": _q(r["bound_rpm"], "r/min", ratio=ratio, delay_part=r["delay_part_rpm"],
                                   slew_part=r["slew_part_rpm"],
-                                  sampling_margin=r["sampling_margin_rad_s"] * RAD_S_TO_RPM, **more),
+                                  sampling_margin=r["sampling_margin_rad_s"] * RPM_PER_RAD_S, **more),
     }  # fmt: skip

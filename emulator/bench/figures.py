@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from emulator.bench.paper import INDICES, PRINTED_INDICES, TABLE_ORDER
-from emulator.study.cases import RPM, CaseResult
+from emulator.study.cases import CaseResult
 from firmware_model import PAPER_NAMES
+from firmware_model.laws import RPM_PER_RAD_S
 
 COLORS = {"conventional": "#1f77b4", "integral": "#ff7f0e", "terminal": "#2ca02c", "fractional": "#d62728",
           "adaptive": "#9467bd", "super_twisting": "#8c564b"}  # fmt: skip
@@ -65,7 +66,7 @@ def _window(ax, res: dict[str, CaseResult], col: str, t0: float, t1: float, scal
     if ref and first is not None:
         s = first.signals
         sel = (s["t"] >= t0) & (s["t"] <= t1)
-        ax.plot(s["t"][sel] * 1e3 if t1 - t0 < 0.2 else s["t"][sel], s["w_ref"][sel] * RPM, "k--", lw=0.8,
+        ax.plot(s["t"][sel] * 1e3 if t1 - t0 < 0.2 else s["t"][sel], s["w_ref"][sel] * RPM_PER_RAD_S, "k--", lw=0.8,
                 label="reference")  # fmt: skip
     ax.grid(alpha=0.3)
     ax.set_xlabel("t [ms]" if t1 - t0 < 0.2 else "t [s]")
@@ -82,13 +83,13 @@ def speed_overlay(results: list[CaseResult], scenario: str, path: Path) -> Path:
                              gridspec_kw={"width_ratios": [2.2] + [1] * (ncol - 1)})  # fmt: skip
     for row, (gains, res) in enumerate(group.items()):
         t_end = max(r.signals["t"][-1] for r in res.values())
-        _window(axes[row][0], res, "w", 0.0, t_end, RPM, True)
+        _window(axes[row][0], res, "w", 0.0, t_end, RPM_PER_RAD_S, True)
         axes[row][0].set_ylabel("speed [r/min]")
         axes[row][0].set_title(f"{scenario}, {gains} gains: rotor speed")
-        _window(axes[row][1], res, "w", 0.0, min(0.025, t_end), RPM, True)
+        _window(axes[row][1], res, "w", 0.0, min(0.025, t_end), RPM_PER_RAD_S, True)
         axes[row][1].set_title("the step, first 25 ms")
         for j, tl in enumerate(loads):
-            _window(axes[row][2 + j], res, "w", tl - 0.01, tl + 0.06, RPM, True)
+            _window(axes[row][2 + j], res, "w", tl - 0.01, tl + 0.06, RPM_PER_RAD_S, True)
             axes[row][2 + j].set_title(f"load step {j + 1} at {tl:g} s")
     axes[0][0].legend(ncol=4, fontsize=8, loc="lower right")
     return _save(fig, path, left=0.04, wspace=0.25)
@@ -202,12 +203,12 @@ def controller_figure(results: list[CaseResult], controller: str, path: Path) ->
         for i, r in enumerate(rs):
             sig = r.signals
             alpha = 1.0 if i == 0 else 0.7
-            axes[0][col].plot(sig["t"], sig["w"] * RPM, styles.get(r.case.gains, "-"), lw=1.1, alpha=alpha,
+            axes[0][col].plot(sig["t"], sig["w"] * RPM_PER_RAD_S, styles.get(r.case.gains, "-"), lw=1.1, alpha=alpha,
                               color=COLORS[controller] if i == 0 else "0.35", label=f"{r.case.gains} gains")  # fmt: skip
             axes[1][col].plot(sig["t"], sig["iq_ref"], lw=0.9, alpha=alpha,
                               color=COLORS[controller] if i == 0 else "0.35", label=f"{r.case.gains} gains")  # fmt: skip
         if rs:
-            axes[0][col].plot(rs[0].signals["t"], rs[0].signals["w_ref"] * RPM, "k--", lw=0.8, label="reference")
+            axes[0][col].plot(rs[0].signals["t"], rs[0].signals["w_ref"] * RPM_PER_RAD_S, "k--", lw=0.8, label="reference")
         axes[0][col].set_title(f"({'ab'[col]}) {'without' if s == 'paper_nodist' else 'with'} the load disturbance ({s})")
         axes[0][col].set_ylabel("rotor speed [r/min]")
         axes[1][col].set_ylabel("iq* [A]")
@@ -231,7 +232,7 @@ def sliding_figure(results: list[CaseResult], scenario: str, path: Path, window_
         for r in (x for x in results if x.case.controller == n and x.case.scenario_name == scenario):
             sig = r.signals
             sel = sig["t"] <= window_s
-            t, s, e = sig["t"][sel], sig["s"][sel].astype(np.float64), sig["e"][sel].astype(np.float64) * RPM
+            t, s, e = sig["t"][sel], sig["s"][sel].astype(np.float64), sig["e"][sel].astype(np.float64) * RPM_PER_RAD_S
             peak = float(np.max(np.abs(s))) or 1.0
             line = axes[0][col].plot(t * 1e3, s / peak, lw=1.0, label=f"{r.case.gains}")
             tr = r.metrics.get("reach_time_s")

@@ -19,11 +19,9 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from emulator.physics.params import RK4_SUBSTEP_S
-from firmware_model.laws import CONTROLLER_NAMES
+from firmware_model.laws import CONTROLLER_NAMES, RAD_S_PER_RPM
 from firmware_model.params import CHI_RANGE, ESO_BANDWIDTH_RANGE, I_MAX_RANGE_A, chi_of
 from firmware_model.yaml_io import YamlFileError, read_yaml_file
-
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
 
 class ScenarioError(Exception):
@@ -117,7 +115,7 @@ class RefStep(_Strict):
     @property
     def w(self) -> float:
         """Reference speed [rad/s]."""
-        return self.rad_s if self.rad_s is not None else self.rpm * RPM_TO_RAD_S
+        return self.rad_s if self.rad_s is not None else self.rpm * RAD_S_PER_RPM
 
 
 class ReferenceConfig(_Strict):

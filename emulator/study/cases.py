@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-RPM = 60.0 / (2.0 * math.pi)
 FIGURE_COLUMNS = ("t", "w", "w_ref", "iq_ref", "T_L", "e", "s")
 STEADY_WINDOW_S = 0.05  # the steady-state windows: the last 50 ms before each load step and of the run
 

@@ -14,8 +14,8 @@ from emulator.analysis.timing_stats import json_safe
 from emulator.study.cost import TERMS
 from emulator.study.space import Dim
 from emulator.study.tune_data import Reference, TuneOptions, TuneResult, storage_url
+from firmware_model.laws import RPM_PER_RAD_S
 
-RPM = 60.0 / (2.0 * math.pi)
 TUNE_LINE = re.compile(r"^tune (\w+): ")
 
 
@@ -177,10 +177,10 @@ def _fig_response(result: TuneResult, opts: TuneOptions, path: Path) -> Path:
         for ref, color, ls in refs:
             sig = ref.signals[j]
             label = f"{'paper = start' if same and ref is result.paper else ref.label} (cost {ref.cost:.3g})"
-            axes[0][j].plot(sig["t"], sig["w"] * RPM, color=color, ls=ls, lw=1.2, label=label)
+            axes[0][j].plot(sig["t"], sig["w"] * RPM_PER_RAD_S, color=color, ls=ls, lw=1.2, label=label)
             axes[1][j].plot(sig["t"], sig["iq_ref"], color=color, ls=ls, lw=1.0, label=label)
         sig = result.best.signals[j]
-        axes[0][j].plot(sig["t"], sig["w_ref"] * RPM, color="k", lw=0.8, alpha=0.6, label="reference")
+        axes[0][j].plot(sig["t"], sig["w_ref"] * RPM_PER_RAD_S, color="k", lw=0.8, alpha=0.6, label="reference")
         axes[0][j].set_title(f"{name}: speed")
         axes[0][j].set_ylabel("ω [r/min]")
         axes[1][j].set_title(f"{name}: iq*")

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from emulator.analysis.excursion_bound import RAD_S_TO_RPM, _DelayCurrent, excursion_bound, first_tick_after
+from emulator.analysis.excursion_bound import _DelayCurrent, excursion_bound, first_tick_after
 from emulator.analysis.metrics import compute_metrics
 from emulator.physics import kernel
 from emulator.physics.drive import current_loop_gains, voltage_limit
@@ -18,11 +18,13 @@ from emulator.run.adapt import plant_params
 from emulator.run.scenario import Scenario
 from emulator.study.cases import flatten
 
+RPM = 60.0 / (2.0 * math.pi)  # r/min per rad/s, the tests' own
+
 # the paper's motor and drive
 MOTOR = {"R": 0.9, "L": 8.5e-3, "psi_f": 0.175, "p": 4, "J": 2.8e-4, "B": 1.5e-4}
 KT = 1.5 * 4 * 0.175  # N·m/A
 VDC, IMAX, TS = 300.0, 10.0, 1e-4
-W700 = 700.0 / RAD_S_TO_RPM  # 73.30 rad/s
+W700 = 700.0 / RPM  # 73.30 rad/s
 C = 4 * 0.175 / 8.5e-3  # p·ψf/L: slew gained per rad/s of excursion [A/s per rad/s]
 
 
@@ -277,7 +279,7 @@ def test_the_papers_printed_excursions_are_all_below_the_bound():
     assert down["bound_rpm"] == pytest.approx(9.035, abs=1e-3)
     for law, printed, t_j in PAPER:
         r = up if t_j == 0.2 else down
-        floor = (r["bound_rad_s"] - r["sampling_margin_rad_s"]) * RAD_S_TO_RPM
+        floor = (r["bound_rad_s"] - r["sampling_margin_rad_s"]) * RPM
         assert abs(printed) < floor < r["bound_rpm"], (
             f"{law} at {t_j} s: printed {printed:+.2f} r/min, bound {r['bound_rpm']:.3f} r/min "
             f"(delay {r['delay_part_rpm']:.3f} + slew {r['slew_part_rpm']:.3f}; sampled floor {floor:.3f})"
@@ -310,7 +312,7 @@ def test_compute_metrics_reports_signed_excursions_and_the_bound():
     assert a["exc_pos_rad_s"]["value"] == pytest.approx(float(np.max(e[s1])), abs=1e-12)
     assert a["exc_pos_rad_s"]["value"] == pytest.approx(0.5, rel=1e-6)
     assert a["exc_pos_time"]["value"] == pytest.approx(0.019, abs=1e-9)
-    assert a["exc_pos_rpm"]["value"] == pytest.approx(0.5 * RAD_S_TO_RPM, rel=1e-6)
+    assert a["exc_pos_rpm"]["value"] == pytest.approx(0.5 * RPM, rel=1e-6)
     assert a["exc_neg_rad_s"]["value"] == pytest.approx(float(np.min(e[s1])), abs=1e-12)
     assert a["exc_neg_rad_s"]["value"] < -0.25
     assert a["exc_neg_time"]["value"] == pytest.approx(float(t[2000 + np.argmin(e[s1])] - 0.2), abs=1e-12)
@@ -342,9 +344,9 @@ def test_compute_metrics_reports_signed_excursions_and_the_bound():
     # the bench row
     row = flatten(compute_metrics(t, w_ref, w_ref - e, np.zeros_like(t), load_steps=[(0.2, 1.2), (0.6, 0.0)],
                                   motor=MOTOR, i_max=IMAX, drive={"Vdc": VDC}), {}, t, e)  # fmt: skip
-    assert row["load_step1.exc_pos_rpm"] == pytest.approx(0.5 * RAD_S_TO_RPM, rel=1e-6)
+    assert row["load_step1.exc_pos_rpm"] == pytest.approx(0.5 * RPM, rel=1e-6)
     assert row["load_step1.exc_pos_t_s"] == pytest.approx(0.019, abs=1e-9)
-    assert row["load_step2.exc_neg_rpm"] == pytest.approx(-0.601 * RAD_S_TO_RPM, rel=1e-6)
+    assert row["load_step2.exc_neg_rpm"] == pytest.approx(-0.601 * RPM, rel=1e-6)
     assert row["load_step2.exc_neg_t_s"] == pytest.approx(0.05, abs=1e-9)
     assert row["load_step1.exc_neg_t_s"] > 0.019
     assert row["load_step1.exc_bound_rpm"] == pytest.approx(9.768, abs=1e-3)

@@ -8,12 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from emulator.analysis.metrics import RAD_S_TO_RPM, MetricsError, compute_metrics
+from emulator.analysis.metrics import MetricsError, compute_metrics
+
+RPM = 60.0 / (2.0 * math.pi)  # r/min per rad/s, the tests' own
+
 
 MOTOR = {"R": 0.9, "L": 8.5e-3, "psi_f": 0.175, "p": 4, "J": 2.8e-4, "B": 1.5e-4}
 MOTOR_NO_B = {**MOTOR, "B": 0.0}
 KT = 1.5 * 4 * 0.175  # N·m/A
-W700 = 700.0 / RAD_S_TO_RPM  # 73.30 rad/s
+W700 = 700.0 / RPM  # 73.30 rad/s
 
 
 def v(d: dict) -> float:
@@ -44,8 +47,8 @@ def test_first_order_closed_forms():
     assert v(tr["IAE_rad_s"]) == pytest.approx(iae, rel=1e-5)
     assert v(tr["ITSE_rad_s"]) == pytest.approx(itse, rel=1e-5)
     assert v(tr["ITAE_rad_s"]) == pytest.approx(itae, rel=1e-5)
-    assert v(tr["ISE_rpm"]) == pytest.approx(ise * RAD_S_TO_RPM**2, rel=1e-5)
-    assert v(tr["IAE_rpm"]) == pytest.approx(iae * RAD_S_TO_RPM, rel=1e-5)
+    assert v(tr["ISE_rpm"]) == pytest.approx(ise * RPM**2, rel=1e-5)
+    assert v(tr["IAE_rpm"]) == pytest.approx(iae * RPM, rel=1e-5)
     assert v(tr["rise_time"]) == pytest.approx(tau * math.log(9), rel=1e-4)
     assert v(tr["settling_time"]) == pytest.approx(tau * math.log(50), rel=1e-4)
     assert v(tr["overshoot"]) == 0.0
@@ -170,7 +173,7 @@ def test_load_dip_and_recovery():
     s1, s2 = m["load_steps"]
     assert v(s1["delta_torque"]) == 0.5 and v(s2["delta_torque"]) == -0.5
     assert v(s1["dip_rad_s"]) == pytest.approx(D, rel=1e-6)
-    assert v(s1["dip_rpm"]) == pytest.approx(D * RAD_S_TO_RPM, rel=1e-6)
+    assert v(s1["dip_rpm"]) == pytest.approx(D * RPM, rel=1e-6)
     assert v(s1["dip_pct_of_ref"]) == pytest.approx(D / W * 100, rel=1e-6)
     assert v(s1["time_of_dip"]) == pytest.approx(a, abs=dt)
     assert v(s1["recovery_time"]) == pytest.approx(b - (b - a) * band / D, abs=1e-7)

@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import numpy as np
 import pytest
 
-from emulator.analysis.metrics import RAD_S_TO_RPM, compute_metrics
+from emulator.analysis.metrics import compute_metrics
 from emulator.analysis.report import format_console_summary, format_summary_md
 from emulator.analysis.timing_stats import timing_stats
 
+RPM = 60.0 / (2.0 * math.pi)  # r/min per rad/s, the tests' own
+
 MOTOR = {"R": 0.9, "L": 8.5e-3, "psi_f": 0.175, "p": 4, "J": 2.8e-4, "B": 1.5e-4}
-W = 700 / RAD_S_TO_RPM
+W = 700 / RPM
 
 
 @pytest.fixture(scope="module")

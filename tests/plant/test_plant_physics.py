@@ -160,6 +160,9 @@ def test_power_balance():
 
 
 def test_compiled_kernel_equals_interpreted():
+    from numba.core.registry import CPUDispatcher
+
+    assert isinstance(kernel.tick, CPUDispatcher) and kernel.tick_py is not kernel.tick  # two implementations
     sc = scenario(duration=0.02, load={"coulomb": 0.05, "steps": [{"t": 0.01, "torque": 0.3}]})
     a, b = plant(sc), plant(sc, compiled=False)
     for k in range(200):

@@ -23,6 +23,11 @@ def sensor_params(**cfg):
     {"encoder_bits": 12, "speed_from_encoder": True},
 ])  # fmt: skip
 def test_compiled_sensors_equal_the_python_reference(cfg):
+    from numba.core.registry import CPUDispatcher
+
+    from emulator.physics import kernel
+
+    assert isinstance(kernel.sense, CPUDispatcher)  # numba's, not the interpreted reference
     n = 3000
     a = Sensors(sensor_params(**cfg), n, 1e-4)
     b = Sensors(sensor_params(**cfg), n, 1e-4)
