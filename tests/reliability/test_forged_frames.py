@@ -4,6 +4,7 @@ counted, and the motor keeps tracking (canbus/e2e.py, canbus/auth.py)."""
 from __future__ import annotations
 
 import json
+import math
 import struct
 import time
 
@@ -16,26 +17,37 @@ from canbus.e2e import SequenceWindow
 from canbus.frames import NodeState
 from tests.pair.test_pair import _start, _wait_running, channel
 
+# CurrentFeedback.Iq counts → the firmware's Q16 A (the DBC's scale, read by cantools)
+IQ_SHIFT = round(math.log2(frames.DATABASE.get_message_by_name("CurrentFeedback").get_signal_by_name("Iq").scale * (1 << 16)))
 
-def assert_only_the_plants_samples_were_used(run_dir) -> int:
+
+def assert_only_the_plants_samples_were_used(run_dir, foreign: tuple[set, set] | None = None) -> int:
     """Every sample the controller answered was computed from what the plant published for it:
     the speed it used for sample k is the plant's SpeedFeedback of tick k, and the current it
     used is the plant's CurrentFeedback of the tick it names (Iq counts << 5 in the firmware's
     Q16). A forged frame the controller took would break the equality at that sample, however
     noisy the machine (a loaded one trips the watchdog, and its motor leaves the reference under
-    the load with its gates off; a steered one was steered by data). Returns the samples checked."""
-    import math
+    the load with its gates off; a steered one was steered by data). Returns the samples checked.
 
+    ``foreign``: the raw speeds and Q16 currents of the well-formed sample frames a foreign
+    process sent. Sample frames carry no MAC (their sequence window bounds what one can do): a
+    random one whose sequence happens to fall in the window is taken, and then the value used is
+    one of these; anything else is a value nobody sent."""
+    speeds, currents = foreign if foreign is not None else (set(), set())
     cols = ["speed_raw", "w_raw", "iq_raw", "iq_raw_used", "iq_seq_used"]
     sig = pq.read_table(run_dir / "signals.parquet", columns=cols).to_pydict()
     speed_raw, w_raw, iq_raw, iq_used, iq_seq = (np.asarray(sig[c], dtype=float) for c in cols)
     answered = ~np.isnan(w_raw)
-    assert np.array_equal(w_raw[answered], speed_raw[answered]), "a sample used a speed the plant never sent"
+    other_speed = answered & (w_raw != speed_raw)
+    assert all(v in speeds for v in w_raw[other_speed]), "a sample used a speed nobody sent"
     has_iq = answered & ~np.isnan(iq_seq)
-    iq_scale = frames.DATABASE.get_message_by_name("CurrentFeedback").get_signal_by_name("Iq").scale  # A per count
-    shift = round(math.log2(iq_scale * (1 << 16)))  # counts → the firmware's Q16 A (the DBC, read by cantools)
-    assert np.array_equal(iq_used[has_iq], iq_raw[iq_seq[has_iq].astype(int)] * (1 << shift)), (
-        "a sample used a current the plant never sent")
+    shift = IQ_SHIFT
+    named = np.where(has_iq, iq_seq, -1).astype(int)
+    in_run = has_iq & (named >= 0) & (named < len(iq_raw))
+    published = np.full(len(iq_raw), np.nan)
+    published[in_run] = iq_raw[named[in_run]] * (1 << shift)
+    other_current = has_iq & ~(in_run & (iq_used == published))
+    assert all(v in currents for v in iq_used[other_current]), "a sample used a current nobody sent"
     return int(answered.sum())
 
 def test_a_sequence_window_rejects_jumps_and_follows_a_confirmed_stream():
@@ -229,6 +241,8 @@ few hundred to thousands a second): the run completes every tick, the
         rng = np.random.default_rng(7)
         ids = [f.frame_id for f in frames.FRAMES.values()] + [0x001, 0x123, 0x700, 0x7FF]
         sent = 0
+        speeds: set[float] = set()  # what its well-formed sample frames carried (see the check)
+        currents: set[float] = set()
         # the spy listens to nothing (a filter no frame matches): it only sends
         with can.Bus(interface="unixcan", channel=ch, can_filters=[{"can_id": 0x7FF, "can_mask": 0x7FF,
                                                                      "extended": True}]) as spy:  # fmt: skip
@@ -236,8 +250,12 @@ few hundred to thousands a second): the run completes every tick, the
             end = time.monotonic() + 1.5
             while time.monotonic() < end:
                 n = int(rng.integers(0, 9))
-                spy.send(can.Message(arbitration_id=int(rng.choice(ids)), is_extended_id=False,
-                                     data=bytes(rng.integers(0, 256, n, dtype=np.uint8))))  # fmt: skip
+                fid, data = int(rng.choice(ids)), bytes(rng.integers(0, 256, n, dtype=np.uint8))
+                spy.send(can.Message(arbitration_id=fid, is_extended_id=False, data=data))
+                if fid == frames.SPEED_FEEDBACK.frame_id and n == frames.SPEED_FEEDBACK.dlc:
+                    speeds.add(float(frames.SPEED_FEEDBACK.struct.unpack_from(data)[1]))
+                elif fid == frames.CURRENT_FEEDBACK.frame_id and n == frames.CURRENT_FEEDBACK.dlc:
+                    currents.add(float(frames.CURRENT_FEEDBACK.struct.unpack_from(data)[2] << IQ_SHIFT))
                 sent += 1
                 if sent % 20 == 0:
                     time.sleep(0.001)
@@ -252,7 +270,9 @@ few hundred to thousands a second): the run completes every tick, the
     verdict = faults["status"]
     assert verdict["status"] == "completed-with-faults"
     assert any("frames rejected (foreign" in r or "foreign frames seen by the host" in r for r in verdict["failing"]), verdict
-    assert assert_only_the_plants_samples_were_used(run_dir) > 1000  # no random frame reached the law
+    # nothing reached the law but the plant's samples and, through the unauthenticated sample
+    # frames' window, values this process sent
+    assert assert_only_the_plants_samples_were_used(run_dir, (speeds, currents)) > 1000
 
 
 def test_a_current_command_is_applied_only_with_the_run_key_for_the_sample_it_answers():
@@ -318,7 +338,8 @@ def test_forged_current_commands_racing_the_controller_are_never_applied(tmp_pat
         run_dir = _wait_running(out_dir)
         speed_only = [{"can_id": frames.SPEED_FEEDBACK.frame_id, "can_mask": 0x7FF, "extended": False}]
         forged = 0
-        with can.Bus(interface="unixcan", channel=ch, can_filters=speed_only) as spy:
+        # an attacker does not wait for a full queue (send_wait=0): it stays as fresh as it can
+        with can.Bus(interface="unixcan", channel=ch, can_filters=speed_only, send_wait=0.0) as spy:
             time.sleep(0.3)
             end = time.monotonic() + 1.5
             data = bytearray(8)
@@ -338,7 +359,14 @@ def test_forged_current_commands_racing_the_controller_are_never_applied(tmp_pat
     assert forged >= 50, forged  # as many as this process answered beside two SCHED_FIFO nodes
     assert json.loads((run_dir / "timing.json").read_text())["ticks"] == 30000
     faults = json.loads((run_dir / "faults.json").read_text())
-    assert faults["plant"]["rx_cmd_forged"] >= 1, faults["plant"]
+    plant = faults["plant"]
     verdict = faults["status"]
-    assert any("foreign frames seen by the plant" in r for r in verdict["failing"]), verdict
+    # each forged command that reached the plant was refused and counted: by its MAC when the spy
+    # kept up, as out of the sequence window when a loaded machine left the spy more than 32 ticks
+    # behind (it then answers samples older than any command the plant keeps)
+    assert plant["rx_cmd_forged"] + plant["rx_cmd_ancient"] >= 1, plant
+    if plant["rx_cmd_forged"]:
+        assert any("foreign frames seen by the plant" in r for r in verdict["failing"]), verdict
+    else:
+        assert any("out of the sequence window" in r for r in verdict["failing"]), verdict
     assert assert_only_the_controllers_commands_were_applied(run_dir) > 1000
